@@ -1,0 +1,131 @@
+"""The command line: a thin face over the library (``rlhp train``, ``label``, ``sweep``, ``report``)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from rlhp import config as C
+from rlhp.errors import RlhpError
+
+# Subcommands that live beside their library module; each module has ``register(subparsers)``.
+_SUBCOMMAND_MODULES = ("rlhp.web.cli", "rlhp.sweep", "rlhp.report")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        return int(float(text)) if "e" in text.lower() else int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train an agent from preferences (or on the true reward)",
+        description=(
+            "Train an agent from a teacher's preferences over clips of its own behaviour. "
+            f"With no options: {C.DEFAULT_ENV}, {C.DEFAULT_STEPS} steps, {C.DEFAULT_LABELS} "
+            "synthetic labels."
+        ),
+    )
+    p.add_argument("--env", dest="env_id", default=C.DEFAULT_ENV, help="Gymnasium env id")
+    p.add_argument("--steps", type=_positive_int, default=C.DEFAULT_STEPS, help="env step budget")
+    p.add_argument("--labels", type=_positive_int, default=C.DEFAULT_LABELS, help="label budget")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--run-dir", default=None, help="run directory (default: runs/ENV-sSEED)")
+    p.add_argument("--algo", default="ppo", help="|".join(C.ALGOS))
+    p.add_argument(
+        "--teacher", default="oracle",
+        help="|".join(C.SYNTHETIC_TEACHERS) + "|human|python:MODULE:FUNC",
+    )
+    p.add_argument("--selection", default="disagreement", help="|".join(C.SELECTIONS))
+    p.add_argument("--reward", default="learned", help="learned|true")
+    p.add_argument("--ablation", default=None, help="|".join(C.ABLATIONS))
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: preset)")
+    p.add_argument("--segment-steps", type=int, default=None, help="segment length in steps")
+    p.add_argument("--eval-every", type=_positive_int, default=None, help="env steps between evaluations")
+    p.add_argument("--sync", action="store_true", help="one deterministic process")
+    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    p.add_argument("--host", default="127.0.0.1", help="labelling server address (--teacher human)")
+    p.add_argument("--port", type=int, default=0, help="labelling server port (0: any free)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
+
+
+def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
+    cfg = C.TrainConfig(
+        env_id=args.env_id,
+        steps=args.steps,
+        labels=args.labels,
+        seed=args.seed,
+        run_dir=args.run_dir or f"runs/{args.env_id}-s{args.seed}",
+        algo=args.algo,
+        teacher=args.teacher,
+        selection=args.selection,
+        reward=args.reward,
+        ablation=args.ablation,
+        sync=args.sync,
+        n_envs=args.n_envs,
+        segment_steps=args.segment_steps,
+        progress=not args.no_progress,
+    )
+    if args.eval_every is not None:
+        cfg.eval_every = args.eval_every
+    cfg.validate()
+    return cfg.apply_ablation()
+
+
+def _train(args: argparse.Namespace) -> int:
+    from rlhp.training import train
+
+    cfg = config_from_args(args)
+    summary = train(cfg, resume=args.resume, host=args.host, port=args.port)
+    print(
+        f"done: {summary['env']} {summary['reward']} reward, {summary['env_steps']} steps, "
+        f"{summary['labels_used']} labels, true return {summary['true_return']:.1f} "
+        f"(random {summary['random_return']:.1f}); summary in {cfg.run_dir}/summary.json"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rlhp", description="Deep reinforcement learning from human preferences."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    add_train_parser(sub)
+    for name in _SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name and not name.startswith(str(exc.name)):
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv:
+        argv = ["train"]
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except RlhpError as exc:
+        print(f"rlhp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rlhp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+"""Typed configuration of a training run, with the paper's values as defaults."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from rlhp.errors import RlhpError
+
+ALGOS = ("ppo", "a2c", "trpo", "sac")
+SELECTIONS = ("disagreement", "random", "info-gain")
+SYNTHETIC_TEACHERS = ("oracle", "stoc", "mistake", "skip", "equal", "myopic")
+ABLATIONS = (
+    "random-queries",
+    "no-ensemble",
+    "no-online-queries",
+    "no-regularization",
+    "segment-length-1",
+    "target",
+)
+
+# The embedded default job of `rlhp train` with no options: a paper MuJoCo task that learns
+# visibly within 10 minutes on 2 CPU cores.
+DEFAULT_ENV = "HalfCheetah-v5"
+DEFAULT_STEPS = 300_000
+DEFAULT_LABELS = 700
+
+
+@dataclass
+class RewardFitConfig:
+    """Reward fitting (paper §2.2.3 and A.1)."""
+
+    ensemble_size: int = 3
+    hidden: tuple[int, ...] = (64, 64)
+    leaky_relu_slope: float = 0.01
+    dropout: float = 0.0
+    bootstrap: bool = True
+    # Paper §2.2.3: "a fraction of 1/e of the data is held out to be used as a validation set".
+    val_fraction: float = 0.36787944117144233
+    # Paper §2.2.3: a 10% chance that the human responds uniformly at random.
+    random_answer_prob: float = 0.1
+    l2_init: float = 1e-3
+    adaptive_l2: bool = True
+    # Paper §2.2.3: keep validation loss between 1.1 and 1.5 times training loss.
+    l2_band: tuple[float, float] = (1.1, 1.5)
+    lr: float = 3e-4
+    batch_size: int = 64
+    epochs_per_fit: int = 30
+    pretrain_epochs: int = 200
+    loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
+
+
+@dataclass
+class TrainConfig:
+    """Everything a run needs; ``rlhp train`` builds one of these from its options."""
+
+    env_id: str = DEFAULT_ENV
+    steps: int = DEFAULT_STEPS
+    labels: int = DEFAULT_LABELS
+    seed: int = 0
+    run_dir: str = "runs/default"
+    algo: str = "ppo"
+    teacher: str = "oracle"
+    selection: str = "disagreement"
+    reward: str = "learned"
+    ablation: str | None = None
+    sync: bool = True
+    n_envs: int | None = None
+    segment_steps: int | None = None
+    # Paper A.1: 25% of the labels come from the random initial policy.
+    initial_label_fraction: float = 0.25
+    label_rate_c: float | None = None
+    # Paper §2.2.4: draw many more candidate pairs than queries and keep the most disputed.
+    candidate_factor: int = 10
+    pool_size: int = 2000
+    eval_every: int = 25_000
+    eval_episodes: int = 5
+    final_eval_episodes: int = 10
+    label_rounds: int = 40
+    checkpoint_every: int = 50_000
+    max_label_lag: int | None = None
+    progress: bool = True
+    tensorboard: bool = True
+    fit: RewardFitConfig = field(default_factory=RewardFitConfig)
+
+    def validate(self) -> None:
+        """Raise :class:`RlhpError` with one line for the first bad value."""
+        if self.steps <= 0:
+            raise RlhpError(f"--steps must be positive, got {self.steps}")
+        if self.reward == "learned" and self.labels <= 0:
+            raise RlhpError(f"--labels must be positive, got {self.labels}")
+        if self.algo not in ALGOS:
+            raise RlhpError(f"unknown --algo {self.algo!r}; choose from {', '.join(ALGOS)}")
+        if self.selection not in SELECTIONS:
+            raise RlhpError(
+                f"unknown --selection {self.selection!r}; choose from {', '.join(SELECTIONS)}"
+            )
+        if self.reward not in ("learned", "true"):
+            raise RlhpError(f"--reward must be 'learned' or 'true', got {self.reward!r}")
+        if self.ablation is not None and self.ablation not in ABLATIONS:
+            raise RlhpError(f"unknown --ablation {self.ablation!r}; choose from {', '.join(ABLATIONS)}")
+        if not (
+            self.teacher in SYNTHETIC_TEACHERS
+            or self.teacher == "human"
+            or self.teacher.startswith("python:")
+        ):
+            raise RlhpError(
+                f"unknown --teacher {self.teacher!r}; choose from "
+                f"{', '.join(SYNTHETIC_TEACHERS)}, human, python:MODULE:FUNC"
+            )
+        if self.n_envs is not None and self.n_envs < 1:
+            raise RlhpError(f"--n-envs must be positive, got {self.n_envs}")
+        if self.segment_steps is not None and self.segment_steps < 1:
+            raise RlhpError(f"--segment-steps must be positive, got {self.segment_steps}")
+        if self.seed < 0:
+            raise RlhpError(f"--seed must be non-negative, got {self.seed}")
+
+    def apply_ablation(self) -> TrainConfig:
+        """The paper's ablations (§3.3) as switches of the same system."""
+        a = self.ablation
+        if a == "random-queries":
+            self.selection = "random"
+        elif a == "no-ensemble":
+            # A single predictor; without an ensemble there is no disagreement, so queries are
+            # chosen at random (paper §3.3).
+            self.fit.ensemble_size = 1
+            self.fit.bootstrap = False
+            self.selection = "random"
+        elif a == "no-online-queries":
+            self.initial_label_fraction = 1.0
+        elif a == "no-regularization":
+            self.fit.adaptive_l2 = False
+            self.fit.l2_init = 0.0
+            self.fit.dropout = 0.5
+        elif a == "segment-length-1":
+            self.segment_steps = 1
+        elif a == "target":
+            self.fit.loss = "target"
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        data = dict(data)
+        fit = RewardFitConfig(**_tuples(data.pop("fit", {}), RewardFitConfig))
+        known = {f.name for f in fields(cls)}
+        return cls(fit=fit, **{k: v for k, v in data.items() if k in known})
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2))
+
+
+def _tuples(data: dict[str, Any], cls: type) -> dict[str, Any]:
+    """JSON turns tuples into lists; turn them back for the tuple-typed fields."""
+    out = dict(data)
+    for f in fields(cls):
+        if f.name in out and isinstance(out[f.name], list):
+            out[f.name] = tuple(out[f.name])
+    return out

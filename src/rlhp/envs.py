@@ -1,0 +1,115 @@
+"""Environment wrappers that make a Gymnasium task the way the paper used it (appendix A.1).
+
+* :class:`FixedHorizon` removes the leak of variable-length episodes: the episode always lasts
+  ``horizon`` steps, and a termination of the underlying task is hidden from the agent (the
+  simulation either goes on, or restarts inside the same episode). What was the termination
+  condition must be learned from the (learned) reward instead.
+* :class:`TrueReward` puts the task's own reward, with action penalties removed, into
+  ``info["true_reward"]`` and the simulator state before the step into ``info["render_state"]``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+
+
+def physics_state(env: gym.Env) -> np.ndarray | None:
+    """The replayable simulator state of a MuJoCo env (``qpos ‖ qvel``), else ``None``."""
+    data = getattr(env.unwrapped, "data", None)
+    if data is None or not hasattr(data, "qpos"):
+        return None
+    return np.concatenate([data.qpos, data.qvel]).astype(np.float64)
+
+
+def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
+    """Restore a state captured by :func:`physics_state` (used to render clips)."""
+    unwrapped = env.unwrapped
+    nq = unwrapped.model.nq
+    unwrapped.set_state(state[:nq], state[nq:])
+
+
+class FixedHorizon(gym.Wrapper):
+    """Episodes of exactly ``horizon`` steps; the agent never sees ``terminated=True``.
+
+    Args:
+        env: the environment (its own time limit should be at least ``horizon``).
+        horizon: episode length in steps.
+        on_termination: ``"continue"`` keeps simulating after the task's termination condition
+            (a fallen Hopper lies on the ground and stops earning its healthy reward);
+            ``"reset"`` restarts the task inside the same episode, adding ``termination_penalty``
+            to the true reward (for tasks whose simulation cannot go on).
+        termination_penalty: added to ``info["termination_penalty"]`` on a hidden reset.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        horizon: int,
+        on_termination: Literal["continue", "reset"] = "continue",
+        termination_penalty: float = 0.0,
+    ) -> None:
+        super().__init__(env)
+        if horizon < 1:
+            raise ValueError(f"horizon must be positive, got {horizon}")
+        self.horizon = horizon
+        self.on_termination = on_termination
+        self.termination_penalty = termination_penalty
+        self._t = 0
+        self._terminated_once = False
+
+    def reset(self, **kwargs: Any):
+        self._t = 0
+        self._terminated_once = False
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        with warnings.catch_warnings():
+            # Stepping on after a termination is intended here; Gymnasium warns about it.
+            warnings.filterwarnings("ignore", message=".*already returned terminated.*")
+            warnings.filterwarnings("ignore", message=".*step.*terminated.*")
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        self._t += 1
+        info = dict(info)
+        if terminated:
+            info["task_terminated"] = True
+            if self.on_termination == "reset":
+                obs, _ = self.env.reset()
+                reward = float(reward) + self.termination_penalty
+        # Our horizon is the only episode end the agent sees.
+        truncated = self._t >= self.horizon
+        return obs, reward, False, truncated, info
+
+
+class TrueReward(gym.Wrapper):
+    """Record the task's true reward and the simulator state in ``info``.
+
+    ``action_penalty`` is the coefficient of a quadratic action cost that the underlying env
+    subtracts; it is added back, since a person watching a clip cannot see torques (paper A.1).
+    """
+
+    def __init__(self, env: gym.Env, action_penalty: float = 0.0) -> None:
+        super().__init__(env)
+        self.action_penalty = action_penalty
+        self._state: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self._state = physics_state(self.env)
+        return obs, info
+
+    def step(self, action):
+        before = self._state
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        reward = float(reward)
+        if self.action_penalty:
+            reward += self.action_penalty * float(np.sum(np.square(action)))
+        self._state = physics_state(self.env)
+        info = dict(info)
+        info["true_reward"] = reward
+        if before is not None:
+            info["render_state"] = before
+        return obs, reward, terminated, truncated, info
