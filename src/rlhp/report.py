@@ -1,0 +1,442 @@
+"""Figures and tables from run directories (``rlhp report``), in the shape of the paper's Fig. 2.
+
+Each run directory holds a ``summary.json`` (written when the run finished) and an
+``evaluations.csv`` (true return during training). Runs are grouped by task (env id and step
+budget) and by *line* (variant and label budget); seeds are the repeats inside a group.
+
+The score the table reports is the paper's comparison in one number per run:
+``(R − R_random) / (R_true − R_random)``, where ``R`` is the run's final true return,
+``R_random`` the return of a random policy on the task and ``R_true`` the mean final return of
+the true-reward baseline runs of the same task and step budget. 1.0 means "as good as RL on the
+true reward", 0.0 "as good as acting at random".
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlhp.errors import RlhpError
+
+TRUE_VARIANT = "true"
+TABLE_COLUMNS = [
+    "task",
+    "env_steps",
+    "variant",
+    "labels",
+    "seeds",
+    "true_return_mean",
+    "true_return_std",
+    "normalised_score_mean",
+    "normalised_score_std",
+    "labels_used_mean",
+    "wall_minutes_mean",
+    "env_steps_per_second_mean",
+    "reward_val_accuracy_mean",
+    "reward_true_correlation_mean",
+]
+
+
+@dataclass
+class Run:
+    """One finished run directory.
+
+    Attributes:
+        path: the run directory.
+        summary: its ``summary.json``.
+        variant: the variant name (from ``cell.json`` or ``summary.json``, else derived).
+        curve: ``(env_steps, true_return_mean)`` rows of ``evaluations.csv``, sorted by step.
+    """
+
+    path: Path
+    summary: dict[str, Any]
+    variant: str
+    curve: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def env(self) -> str:
+        return str(self.summary["env"])
+
+    @property
+    def steps(self) -> int:
+        """The run's step budget if it recorded one, else the steps it took."""
+        cell = _read_json(self.path / "cell.json") or {}
+        return int(cell.get("steps") or self.summary.get("steps") or self.summary["env_steps"])
+
+    @property
+    def labels(self) -> int | None:
+        """The label budget, or None for runs on the true reward."""
+        if self.summary.get("reward") == "true":
+            return None
+        budget = self.summary.get("labels_budget")
+        return None if budget is None else int(budget)
+
+    @property
+    def line(self) -> str:
+        """The legend entry: ``true reward``, ``700 labels`` or ``700 labels, target``."""
+        if self.labels is None:
+            return "true reward" if self.variant == TRUE_VARIANT else self.variant
+        if self.variant == "full":
+            return f"{self.labels} labels"
+        return f"{self.labels} labels, {self.variant}"
+
+
+def variant_of(summary: dict[str, Any]) -> str:
+    """A run's variant name from its summary, for runs made outside a sweep.
+
+    ``true`` for the true reward, else the ablation, else the one option that differs from the
+    paper's defaults (``selection:random``, ``teacher:stoc``, ``algo:sac``), else ``full``.
+    """
+    if summary.get("variant"):
+        return str(summary["variant"])
+    if summary.get("reward") == "true":
+        return TRUE_VARIANT
+    if summary.get("ablation"):
+        return str(summary["ablation"])
+    defaults = {"selection": "disagreement", "teacher": "oracle", "algo": "ppo"}
+    changed = [f"{k}:{summary[k]}" for k, v in defaults.items() if summary.get(k, v) != v]
+    return ",".join(changed) if changed else "full"
+
+
+def find_runs(dirs: Iterable[str | Path]) -> tuple[list[Run], list[Path]]:
+    """Every finished run under ``dirs`` (searched recursively).
+
+    Returns:
+        The runs, sorted by path, and the directories holding an ``evaluations.csv`` but no
+        ``summary.json`` (unfinished runs, left out).
+
+    Raises:
+        RlhpError: if a directory does not exist.
+    """
+    runs: dict[Path, Run] = {}
+    unfinished: set[Path] = set()
+    for d in dirs:
+        d = Path(d)
+        if not d.is_dir():
+            raise RlhpError(f"no such directory: {str(d)!r}")
+        for summary_path in d.rglob("summary.json"):
+            run_dir = summary_path.parent.resolve()
+            summary = _read_json(summary_path)
+            if not summary or "env" not in summary:
+                continue
+            cell = _read_json(run_dir / "cell.json") or {}
+            variant = str(cell.get("variant") or variant_of(summary))
+            runs[run_dir] = Run(run_dir, summary, variant, read_curve(run_dir / "evaluations.csv"))
+        for csv_path in d.rglob("evaluations.csv"):
+            if not (csv_path.parent / "summary.json").exists():
+                unfinished.add(csv_path.parent.resolve())
+    return [runs[p] for p in sorted(runs)], sorted(unfinished)
+
+
+def read_curve(path: Path) -> np.ndarray:
+    """``(env_steps, true_return_mean)`` rows of an ``evaluations.csv``; empty if missing."""
+    if not path.exists():
+        return np.zeros((0, 2))
+    rows = []
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            try:
+                rows.append((float(row["env_steps"]), float(row["true_return_mean"])))
+            except (KeyError, TypeError, ValueError):
+                continue
+    curve = np.array(sorted(rows), dtype=float).reshape(-1, 2)
+    return curve
+
+
+@dataclass
+class Group:
+    """The runs of one line on one task (the seeds)."""
+
+    task: tuple[str, int]
+    line: str
+    variant: str
+    labels: int | None
+    runs: list[Run]
+
+
+def group_runs(runs: Sequence[Run]) -> list[Group]:
+    """Group runs by task (env, step budget) and line; true-reward baseline first in each task."""
+    groups: dict[tuple[tuple[str, int], str], Group] = {}
+    for run in runs:
+        key = ((run.env, run.steps), run.line)
+        if key not in groups:
+            groups[key] = Group(key[0], run.line, run.variant, run.labels, [])
+        groups[key].runs.append(run)
+
+    def order(g: Group) -> tuple:
+        return (g.task, g.variant != TRUE_VARIANT, g.labels or 0, g.variant != "full", g.line)
+
+    return sorted(groups.values(), key=order)
+
+
+def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
+    """One row per group with the normalised score and costs (see the module docstring)."""
+    random_return: dict[tuple[str, int], float] = {}
+    true_return: dict[tuple[str, int], float] = {}
+    by_task: dict[tuple[str, int], list[Run]] = defaultdict(list)
+    for g in groups:
+        by_task[g.task].extend(g.runs)
+        if g.variant == TRUE_VARIANT:
+            true_return[g.task] = _mean(r.summary.get("true_return") for r in g.runs)
+    for task, runs in by_task.items():
+        random_return[task] = _mean(r.summary.get("random_return") for r in runs)
+    rows = []
+    for g in groups:
+        returns = [_num(r.summary.get("true_return")) for r in g.runs]
+        lo, hi = random_return[g.task], true_return.get(g.task, math.nan)
+        span = hi - lo
+        scores = [(x - lo) / span if span and math.isfinite(span) else math.nan for x in returns]
+        wall = [_num(r.summary.get("wall_seconds")) / 60 for r in g.runs]
+        rows.append(
+            {
+                "task": g.task[0],
+                "env_steps": g.task[1],
+                "variant": g.variant,
+                "labels": g.labels if g.labels is not None else "",
+                "seeds": len(g.runs),
+                "true_return_mean": _mean(returns),
+                "true_return_std": _std(returns),
+                "normalised_score_mean": _mean(scores),
+                "normalised_score_std": _std(scores),
+                "labels_used_mean": _mean(r.summary.get("labels_used") for r in g.runs),
+                "wall_minutes_mean": _mean(wall),
+                "env_steps_per_second_mean": _mean(
+                    r.summary.get("env_steps_per_second") for r in g.runs
+                ),
+                "reward_val_accuracy_mean": _mean(
+                    r.summary.get("reward_val_accuracy") for r in g.runs
+                ),
+                "reward_true_correlation_mean": _mean(
+                    r.summary.get("reward_true_correlation") for r in g.runs
+                ),
+            }
+        )
+    return rows
+
+
+def write_table_csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    """The score table as CSV (empty cells for values that do not exist)."""
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=TABLE_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _csv_value(row[k]) for k in TABLE_COLUMNS})
+
+
+def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The score table as Markdown, with mean ± std over seeds."""
+    head = (
+        "| task | steps | variant | labels | seeds | true return | normalised score | "
+        "labels used | wall (min) | steps/s | reward val. acc. | r̂–r corr. |\n"
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+    )
+    lines = []
+    for r in rows:
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    str(r["task"]),
+                    f"{r['env_steps']:,}",
+                    str(r["variant"]),
+                    str(r["labels"]) if r["labels"] != "" else "—",
+                    str(r["seeds"]),
+                    _pm(r["true_return_mean"], r["true_return_std"], 1),
+                    _pm(r["normalised_score_mean"], r["normalised_score_std"], 2),
+                    _fmt(r["labels_used_mean"], 0),
+                    _fmt(r["wall_minutes_mean"], 1),
+                    _fmt(r["env_steps_per_second_mean"], 0),
+                    _fmt(r["reward_val_accuracy_mean"], 2),
+                    _fmt(r["reward_true_correlation_mean"], 2),
+                ]
+            )
+            + " |"
+        )
+    note = (
+        "\nNormalised score: (R − R_random) / (R_true − R_random) of the final true return, "
+        "R_true the mean of the true-reward runs of the same task and steps; mean ± std over "
+        "seeds.\n"
+    )
+    return head + "\n".join(lines) + "\n" + note
+
+
+def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> list[Path]:
+    """Learning curves (true return vs env steps), one panel per task, one line per group.
+
+    The line is the mean over seeds, the band ± one standard deviation (a run's curve is
+    interpolated onto the common evaluation steps of its group, within the steps it covers).
+    The random policy's return is a dotted grey line. Writes ``path_stem.png`` and ``.svg``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
+
+    tasks = sorted({g.task for g in groups})
+    if not tasks:
+        raise RlhpError("no finished runs to plot")
+    ncols = min(4, len(tasks))
+    nrows = math.ceil(len(tasks) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.6 * nrows), squeeze=False)
+    lines = sorted({g.line for g in groups}, key=lambda s: (s != "true reward", s))
+    colours = {line: plt.get_cmap("tab10")(i % 10) for i, line in enumerate(lines)}
+    for ax, task in zip(axes.flat, tasks, strict=False):
+        task_groups = [g for g in groups if g.task == task]
+        for g in task_groups:
+            steps, mean, std = _mean_curve([r.curve for r in g.runs])
+            if steps.size == 0:
+                continue
+            style = {"color": colours[g.line], "lw": 2 if g.variant == TRUE_VARIANT else 1.6}
+            if g.variant == TRUE_VARIANT:
+                style["ls"] = "--"
+            ax.plot(steps, mean, label=f"{g.line} (n={len(g.runs)})", **style)
+            if len(g.runs) > 1:
+                ax.fill_between(steps, mean - std, mean + std, color=colours[g.line], alpha=0.18)
+        random = _mean(r.summary.get("random_return") for g in task_groups for r in g.runs)
+        if math.isfinite(random):
+            ax.axhline(random, color="grey", ls=":", lw=1, label="random policy")
+        ax.set_title(f"{task[0]} ({task[1]:,} steps)", fontsize=10)
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("true return")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    for ax in list(axes.flat)[len(tasks) :]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    paths = [path_stem.with_suffix(".png"), path_stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=120)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return paths
+
+
+@dataclass
+class ReportResult:
+    """What ``make_report`` wrote and from how many runs."""
+
+    figures: list[Path]
+    table_csv: Path
+    table_md: Path
+    rows: list[dict[str, Any]]
+    n_runs: int
+    unfinished: list[Path]
+
+
+def make_report(dirs: Sequence[str | Path], out: str | Path, title: str = "") -> ReportResult:
+    """Find the runs under ``dirs`` and write the figure and the score table into ``out``.
+
+    Writes ``learning_curves.png``, ``learning_curves.svg``, ``scores.csv`` and ``scores.md``.
+
+    Raises:
+        RlhpError: if a directory is missing or holds no finished run.
+    """
+    runs, unfinished = find_runs(dirs)
+    if not runs:
+        raise RlhpError(f"no finished runs (summary.json) under {', '.join(map(str, dirs))}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    groups = group_runs(runs)
+    figures = plot_curves(groups, out / "learning_curves", title)
+    rows = score_table(groups)
+    table_csv, table_md = out / "scores.csv", out / "scores.md"
+    write_table_csv(rows, table_csv)
+    table_md.write_text(table_markdown(rows))
+    return ReportResult(figures, table_csv, table_md, rows, len(runs), unfinished)
+
+
+def _mean_curve(curves: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    curves = [c for c in curves if len(c)]
+    if not curves:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    grid = np.unique(np.concatenate([c[:, 0] for c in curves]))
+    # Only where every seed has data: beyond a seed's last evaluation it says nothing.
+    grid = grid[(grid >= max(c[0, 0] for c in curves)) & (grid <= min(c[-1, 0] for c in curves))]
+    if grid.size == 0:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    values = np.stack([np.interp(grid, c[:, 0], c[:, 1]) for c in curves])
+    return grid, values.mean(axis=0), values.std(axis=0)
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _num(value: Any) -> float:
+    try:
+        return float(value) if value is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _mean(values: Iterable[Any]) -> float:
+    xs = [x for x in map(_num, values) if math.isfinite(x)]
+    return float(np.mean(xs)) if xs else math.nan
+
+
+def _std(values: Iterable[Any]) -> float:
+    xs = [x for x in map(_num, values) if math.isfinite(x)]
+    return float(np.std(xs)) if len(xs) > 1 else math.nan
+
+
+def _fmt(x: float, digits: int) -> str:
+    return f"{x:,.{digits}f}" if math.isfinite(x) else "—"
+
+
+def _pm(mean: float, std: float, digits: int) -> str:
+    if not math.isfinite(mean):
+        return "—"
+    return _fmt(mean, digits) + (f" ± {std:.{digits}f}" if math.isfinite(std) else "")
+
+
+def _csv_value(x: Any) -> Any:
+    if isinstance(x, float):
+        return "" if not math.isfinite(x) else round(x, 6)
+    return x
+
+
+def _report_command(args: argparse.Namespace) -> int:
+    out = Path(args.out) if args.out else Path(args.dirs[0]) / "report"
+    result = make_report(args.dirs, out, title=args.title or "")
+    print(result.table_md.read_text(), end="")
+    print(
+        f"{result.n_runs} runs; wrote {', '.join(str(p) for p in result.figures)}, "
+        f"{result.table_csv}, {result.table_md}"
+    )
+    if result.unfinished:
+        print(f"left out {len(result.unfinished)} unfinished run(s) (no summary.json)")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``rlhp report`` to the CLI."""
+    p = subparsers.add_parser(
+        "report",
+        help="learning curves and a normalised-score table from run directories",
+        description=(
+            "Find finished runs (summary.json, evaluations.csv) under DIR... and write "
+            "learning_curves.png/.svg (true return vs env steps, mean ± std over seeds, one "
+            "panel per task) and scores.md/.csv (normalised score against the true-reward "
+            "baseline, labels used, wall time, steps/s)."
+        ),
+    )
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="run directories or folders of them")
+    p.add_argument("--out", default=None, help="output directory (default: FIRST_DIR/report)")
+    p.add_argument("--title", default=None, help="figure title")
+    p.set_defaults(func=_report_command)
