@@ -501,3 +501,15 @@ class Store:
             "metrics": json.loads(r["metrics"]),
             "created": float(r["created"]),
         }
+
+    # -- for the labelling server ---------------------------------------------------------------
+
+    def count_live_leases(self) -> int:
+        """How many leases have not expired (queries being shown to labellers now)."""
+        rows = self._read("SELECT COUNT(*) AS n FROM leases WHERE expires>?", (time.time(),))
+        return int(rows[0]["n"])
+
+    def count_labels_by(self, labeller: str) -> int:
+        """How many labels ``labeller`` has given."""
+        rows = self._read("SELECT COUNT(*) AS n FROM labels WHERE labeller=?", (labeller,))
+        return int(rows[0]["n"])

@@ -1,0 +1,385 @@
+"""Clips for people: short looping pictures of segments, rendered only for queried segments.
+
+A clip is a JPEG *sprite sheet* (all frames of a segment tiled in a grid) plus a small JSON file
+describing it; the page draws one tile at a time on a canvas, so two clips play looping and in
+sync from one timer. Rendering goes through one worker thread (an OpenGL context belongs to the
+thread that made it) and every clip is cached in ``RUN_DIR/clips/``, the only folder the labelling
+server ever serves files from.
+
+Three kinds of clip, chosen by what a segment holds:
+
+* ``render`` — MuJoCo: the stored simulator states (``qpos ‖ qvel`` before each step) are put back
+  into a fresh env and rendered headless (EGL, else OSMesa).
+* ``pixels`` — the observations are images (e.g. Atari frames): they are shown as they are.
+* ``plot`` — no replayable state (classic control): an honest plot of the observation over time
+  with a moving cursor, labelled as such.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+import math
+import os
+import queue
+import subprocess
+import sys
+import threading
+from concurrent.futures import Future
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from rlhp.segments import Segment
+
+log = logging.getLogger(__name__)
+
+CLIPS_DIR = "clips"
+# The issue asks for clips of 1–2 s; a segment is played at real time when that fits.
+MIN_CLIP_SECONDS = 1.0
+MAX_CLIP_SECONDS = 2.0
+# Without a simulator time step (plots, pixels) a clip lasts the paper's 1.5 s segment time.
+DEFAULT_CLIP_SECONDS = 1.5
+
+# Highest priority first: a page waiting for a clip, then render-ahead, then the policy clip.
+PRIORITY_NOW = 0
+PRIORITY_AHEAD = 1
+PRIORITY_POLICY = 2
+
+_GL_PROBE = "import sys, mujoco\nctx = mujoco.GLContext(16, 16)\nctx.make_current()\nctx.free()\n"
+
+
+@dataclass(frozen=True)
+class Clip:
+    """A rendered clip: ``name`` is the sprite's file name in ``RUN_DIR/clips/``.
+
+    Attributes:
+        name: file name of the JPEG sprite sheet.
+        segment_id: the segment shown.
+        frames: number of frames (tiles) in the sprite.
+        fps: playback rate, frames per second.
+        width: width of one frame in pixels.
+        height: height of one frame in pixels.
+        columns: tiles per row of the sprite (rows follow from ``frames``).
+        kind: ``render``, ``pixels`` or ``plot`` (see the module docstring).
+        env_step: environment step at which the segment started.
+    """
+
+    name: str
+    segment_id: int
+    frames: int
+    fps: float
+    width: int
+    height: int
+    columns: int
+    kind: str
+    env_step: int
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["url"] = f"/clips/{self.name}"
+        return data
+
+
+def choose_gl_backend() -> str | None:
+    """Pick a headless OpenGL backend for MuJoCo and put it in ``MUJOCO_GL``.
+
+    An explicit ``MUJOCO_GL`` is respected. Otherwise EGL is tried, then OSMesa, each in a short
+    child process (PyOpenGL fixes its platform at first import, so a failed try in this process
+    could not be undone). Returns the backend, or ``None`` if neither works.
+    """
+    chosen = os.environ.get("MUJOCO_GL")
+    if chosen:
+        return chosen
+    for backend in ("egl", "osmesa"):
+        env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
+        try:
+            probe = subprocess.run(
+                [sys.executable, "-c", _GL_PROBE], env=env, capture_output=True, timeout=60
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+        if probe.returncode == 0:
+            os.environ["MUJOCO_GL"] = backend
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            return backend
+    log.warning("no headless OpenGL (EGL or OSMesa) found; MuJoCo clips will be plots")
+    return None
+
+
+def clip_fps(n_frames: int, n_steps: int, dt: float | None) -> float:
+    """Frames per second so that a clip of ``n_steps`` steps lasts 1–2 s (real time if it fits)."""
+    if dt is None or dt <= 0:
+        seconds = DEFAULT_CLIP_SECONDS
+    else:
+        seconds = min(MAX_CLIP_SECONDS, max(MIN_CLIP_SECONDS, n_steps * dt))
+    return n_frames / seconds
+
+
+def frame_indices(n_steps: int, max_frames: int) -> np.ndarray:
+    """Which steps of a segment become frames: all of them, or evenly spaced ones if too many."""
+    if n_steps <= max_frames:
+        return np.arange(n_steps)
+    return np.unique(np.linspace(0, n_steps - 1, max_frames).round().astype(int))
+
+
+def sprite_sheet(frames: list[np.ndarray]) -> tuple[Image.Image, int]:
+    """Tile equally sized RGB frames into a near-square grid; returns the image and its columns."""
+    if not frames:
+        raise ValueError("a clip needs at least one frame")
+    h, w = frames[0].shape[:2]
+    columns = math.ceil(math.sqrt(len(frames)))
+    rows = math.ceil(len(frames) / columns)
+    sheet = Image.new("RGB", (columns * w, rows * h))
+    for k, frame in enumerate(frames):
+        if frame.shape[:2] != (h, w):
+            raise ValueError(f"frame {k} has shape {frame.shape}, expected {(h, w)}")
+        tile = Image.fromarray(np.ascontiguousarray(frame[..., :3]).astype(np.uint8), "RGB")
+        sheet.paste(tile, ((k % columns) * w, (k // columns) * h))
+    return sheet, columns
+
+
+def pixel_frames(obs: np.ndarray) -> list[np.ndarray] | None:
+    """Frames from image observations ``(L, H, W[, C])`` of uint8, else ``None``.
+
+    Frame-stacked observations (C not 3) show their last channel, the newest frame.
+    """
+    if obs.dtype != np.uint8 or obs.ndim not in (3, 4) or min(obs.shape[1:3]) < 8:
+        return None
+    if obs.ndim == 3:
+        gray = obs
+    elif obs.shape[-1] == 3:
+        return [np.asarray(o) for o in obs]
+    else:
+        gray = obs[..., -1]
+    return [np.repeat(g[..., None], 3, axis=-1) for g in gray]
+
+
+_PLOT_COLOURS = [
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+]  # fmt: skip
+
+
+def plot_frames(obs: np.ndarray, size: int = 256) -> list[np.ndarray]:
+    """Frames of a plot of the observation over time, a cursor marking the current step.
+
+    For segments without replayable simulator state: each observation dimension is one line,
+    scaled to the segment's own range, so the labeller sees how the state evolves, not the scene.
+    """
+    values = np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)
+    values = values[:, :10]
+    n, dims = values.shape
+    lo, hi = values.min(axis=0), values.max(axis=0)
+    span = np.where(hi - lo > 1e-9, hi - lo, 1.0)
+    scaled = (values - lo) / span
+    top, bottom, left, right = 30, size - 10, 10, size - 10
+    font = ImageFont.load_default()
+    base = Image.new("RGB", (size, size), (255, 255, 255))
+    draw = ImageDraw.Draw(base)
+    draw.text((left, 4), "no simulator state to replay:", fill=(60, 60, 60), font=font)
+    draw.text((left, 16), "observations over time", fill=(60, 60, 60), font=font)
+    draw.rectangle((left, top, right, bottom), outline=(200, 200, 200))
+
+    def x_of(t: int) -> float:
+        return left + (right - left) * (t / max(1, n - 1))
+
+    for d in range(dims):
+        points = [(x_of(t), bottom - (bottom - top) * scaled[t, d]) for t in range(n)]
+        if n == 1:
+            points = points * 2
+        draw.line(points, fill=_PLOT_COLOURS[d % len(_PLOT_COLOURS)], width=2)
+    frames = []
+    for t in range(n):
+        frame = base.copy()
+        fd = ImageDraw.Draw(frame)
+        x = x_of(t)
+        fd.line([(x, top), (x, bottom)], fill=(0, 0, 0), width=2)
+        for d in range(dims):
+            y = bottom - (bottom - top) * scaled[t, d]
+            colour = _PLOT_COLOURS[d % len(_PLOT_COLOURS)]
+            fd.ellipse((x - 3, y - 3, x + 3, y + 3), fill=colour)
+        frames.append(np.asarray(frame))
+    return frames
+
+
+class ClipRenderer:
+    """Renders and caches the clips of segments, one worker thread doing all the rendering.
+
+    Args:
+        run_dir: the run directory; clips go to ``run_dir/clips/``.
+        env_id: the Gymnasium id of the run's task (needed to replay MuJoCo states).
+        size: width and height of a rendered frame in pixels.
+        max_frames: at most this many frames per clip (longer segments are sampled evenly).
+        jpeg_quality: JPEG quality of the sprite sheets.
+    """
+
+    def __init__(
+        self,
+        run_dir: str | Path,
+        env_id: str | None,
+        size: int = 256,
+        max_frames: int = 60,
+        jpeg_quality: int = 85,
+    ) -> None:
+        self.clips_dir = Path(run_dir) / CLIPS_DIR
+        self.clips_dir.mkdir(parents=True, exist_ok=True)
+        self.env_id = env_id
+        self.size = size
+        self.max_frames = max_frames
+        self.jpeg_quality = jpeg_quality
+        self._env: Any = None
+        self._env_failed = False
+        self._dt: float | None = None
+        self._lock = threading.Lock()
+        self._jobs: dict[int, Future[Clip]] = {}
+        self._queue: queue.PriorityQueue[tuple[int, int, Segment | None]] = queue.PriorityQueue()
+        self._counter = itertools.count()
+        self._thread = threading.Thread(target=self._work, name="rlhp-clip-renderer", daemon=True)
+        self._thread.start()
+
+    # -- cache ------------------------------------------------------------------------------
+
+    @staticmethod
+    def clip_name(segment_id: int) -> str:
+        return f"segment-{int(segment_id)}.jpg"
+
+    def cached(self, segment_id: int) -> Clip | None:
+        """The clip of a segment if it is already on disk."""
+        meta = self.clips_dir / f"segment-{int(segment_id)}.json"
+        try:
+            data = json.loads(meta.read_text())
+        except (OSError, ValueError):
+            return None
+        data.pop("url", None)
+        try:
+            return Clip(**data)
+        except TypeError:
+            return None
+
+    # -- scheduling ---------------------------------------------------------------------------
+
+    def submit(self, segment: Segment, priority: int = PRIORITY_AHEAD) -> Future[Clip]:
+        """Ask for a segment's clip; the future is done at once if the clip is cached."""
+        if segment.id is None:
+            raise ValueError("only stored segments (with an id) have clips")
+        with self._lock:
+            job = self._jobs.get(segment.id)
+            if job is not None and not job.done():
+                # Queue it again at this priority; the worker skips jobs already done.
+                self._queue.put((priority, next(self._counter), segment))
+                return job
+            if job is not None and not job.cancelled() and job.exception() is None:
+                return job
+            job = Future()
+            clip = self.cached(segment.id)
+            if clip is not None:
+                job.set_result(clip)
+            else:
+                self._queue.put((priority, next(self._counter), segment))
+            self._jobs[segment.id] = job
+            return job
+
+    def clip(self, segment: Segment, timeout: float | None = 300.0) -> Clip:
+        """The clip of a segment, rendering it now (ahead of everything queued) if needed."""
+        return self.submit(segment, PRIORITY_NOW).result(timeout)
+
+    def close(self) -> None:
+        """Stop the worker after the job in hand; queued jobs are cancelled."""
+        self._queue.put((-1, next(self._counter), None))
+        self._thread.join(timeout=60)
+
+    # -- worker -------------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        try:
+            while True:
+                _, _, segment = self._queue.get()
+                if segment is None:
+                    break
+                with self._lock:
+                    job = self._jobs.get(int(segment.id))
+                if job is None or job.done() or not job.set_running_or_notify_cancel():
+                    continue
+                try:
+                    job.set_result(self._render(segment))
+                except Exception as exc:
+                    log.exception("rendering the clip of segment %s failed", segment.id)
+                    job.set_exception(exc)
+        finally:
+            with self._lock:
+                for job in self._jobs.values():
+                    if not job.done():
+                        job.cancel()
+            if self._env is not None:
+                self._env.close()
+
+    def _mujoco_env(self) -> Any:
+        if self._env is None and not self._env_failed and self.env_id:
+            try:
+                self._env = self._make_env()
+            except Exception:
+                log.exception("cannot make %s to render clips; showing plots instead", self.env_id)
+                self._env_failed = True
+        return self._env
+
+    def _make_env(self) -> Any:
+        from rlhp.presets import get_preset
+
+        choose_gl_backend()
+        preset = get_preset(self.env_id)
+        sized = preset.with_overrides(
+            env_kwargs={**preset.env_kwargs, "width": self.size, "height": self.size}
+        )
+        env = sized.make_env(render_mode="rgb_array")
+        env.reset(seed=0)
+        self._dt = float(getattr(env.unwrapped, "dt", 0.0)) or None
+        return env
+
+    def render_frames(self, segment: Segment) -> tuple[list[np.ndarray], str, float | None]:
+        """The frames of a segment's clip, the clip's kind and the time step between frames."""
+        steps = frame_indices(len(segment), self.max_frames)
+        if segment.states is not None:
+            env = self._mujoco_env()
+            if env is not None:
+                from rlhp.envs import set_physics_state
+
+                frames = []
+                for t in steps:
+                    set_physics_state(env, segment.states[t])
+                    frames.append(np.asarray(env.render()))
+                return frames, "render", self._dt
+        pixels = pixel_frames(segment.obs)
+        if pixels is not None:
+            return [pixels[t] for t in steps], "pixels", None
+        return plot_frames(segment.obs[steps], self.size), "plot", None
+
+    def _render(self, segment: Segment) -> Clip:
+        frames, kind, dt = self.render_frames(segment)
+        sheet, columns = sprite_sheet(frames)
+        h, w = frames[0].shape[:2]
+        clip = Clip(
+            name=self.clip_name(segment.id),
+            segment_id=int(segment.id),
+            frames=len(frames),
+            fps=round(clip_fps(len(frames), len(segment), dt), 3),
+            width=int(w),
+            height=int(h),
+            columns=columns,
+            kind=kind,
+            env_step=int(segment.env_step),
+        )
+        image_path = self.clips_dir / clip.name
+        tmp = image_path.with_suffix(".jpg.tmp")
+        sheet.save(tmp, format="JPEG", quality=self.jpeg_quality)
+        os.replace(tmp, image_path)
+        meta_path = self.clips_dir / f"segment-{clip.segment_id}.json"
+        tmp = meta_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(clip.to_json()))
+        # The JSON is written last: its presence means the sprite is complete.
+        os.replace(tmp, meta_path)
+        return clip

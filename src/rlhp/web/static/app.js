@@ -1,0 +1,256 @@
+// The labelling page: shows a pair of clips, sends the labeller's judgement, shows progress.
+"use strict";
+
+const LABELLER_RE = /^[A-Za-z0-9_.@+ -]{1,64}$/;
+const KEYS = {
+  ArrowLeft: "left", "1": "left",
+  ArrowRight: "right", "2": "right",
+  ArrowUp: "equal", "3": "equal",
+  ArrowDown: "incomparable", "0": "incomparable",
+};
+const STATUS_EVERY_MS = 5000;
+const RETRY_EMPTY_MS = 2000;
+
+const token = new URLSearchParams(location.search).get("token") || "";
+const $ = (id) => document.getElementById(id);
+
+// The state the page is in; window.rlhp exposes it for the browser test and for curious users.
+const state = {
+  labeller: "",
+  current: null,      // {query_id, left, right, labeller}
+  busy: false,
+  answered: 0,
+  players: {},        // canvas id -> {image, clip, frame}
+  policySegment: null,
+};
+window.rlhp = state;
+
+function anonymousId() {
+  const bytes = new Uint8Array(4);
+  crypto.getRandomValues(bytes);
+  return "anon-" + Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+
+function setupLabeller() {
+  const input = $("labeller");
+  let name = localStorage.getItem("rlhpLabeller");
+  if (!name || !LABELLER_RE.test(name)) {
+    name = anonymousId();
+    localStorage.setItem("rlhpLabeller", name);
+  }
+  state.labeller = name;
+  input.value = name;
+  input.addEventListener("input", () => {
+    const value = input.value.trim();
+    const ok = LABELLER_RE.test(value);
+    input.classList.toggle("invalid", !ok);
+    if (ok) {
+      state.labeller = value;
+      localStorage.setItem("rlhpLabeller", value);
+    }
+  });
+}
+
+async function api(path, options = {}) {
+  const headers = Object.assign({ "X-Rlhp-Token": token }, options.headers || {});
+  return fetch(path, Object.assign({}, options, { headers, cache: "no-store" }));
+}
+
+function say(text, isError = false) {
+  const el = $("message");
+  el.textContent = text;
+  el.classList.toggle("error", isError);
+}
+
+function withToken(url) {
+  return url + (url.includes("?") ? "&" : "?") + "token=" + encodeURIComponent(token);
+}
+
+async function loadClip(clip) {
+  const image = new Image();
+  image.src = withToken(clip.url);
+  await image.decode();
+  return image;
+}
+
+function show(canvasId, clip, image) {
+  const canvas = $(canvasId);
+  canvas.width = clip.width;
+  canvas.height = clip.height;
+  state.players[canvasId] = { image, clip, frame: -1 };
+}
+
+function stop(canvasId) {
+  delete state.players[canvasId];
+  const canvas = $(canvasId);
+  canvas.getContext("2d").clearRect(0, 0, canvas.width, canvas.height);
+  delete canvas.dataset.frame;
+}
+
+// One clock for every clip: the two clips of a pair show the same step at the same time.
+const clockStart = performance.now();
+function tick(now) {
+  const seconds = (now - clockStart) / 1000;
+  for (const [canvasId, player] of Object.entries(state.players)) {
+    const { clip, image } = player;
+    const frame = Math.floor(seconds * clip.fps) % clip.frames;
+    if (frame !== player.frame) {
+      const canvas = $(canvasId);
+      const sx = (frame % clip.columns) * clip.width;
+      const sy = Math.floor(frame / clip.columns) * clip.height;
+      canvas.getContext("2d").drawImage(
+        image, sx, sy, clip.width, clip.height, 0, 0, clip.width, clip.height);
+      player.frame = frame;
+      canvas.dataset.frame = String(frame);
+    }
+  }
+  requestAnimationFrame(tick);
+}
+
+function enableAnswers(on) {
+  for (const button of document.querySelectorAll(".answers button")) {
+    button.disabled = !on;
+  }
+}
+
+async function loadNext() {
+  enableAnswers(false);
+  state.current = null;
+  const labeller = state.labeller;
+  let response;
+  try {
+    response = await api("/api/next?labeller=" + encodeURIComponent(labeller));
+  } catch (err) {
+    say("Cannot reach the run (" + err.message + "); trying again…", true);
+    setTimeout(loadNext, RETRY_EMPTY_MS);
+    return;
+  }
+  if (response.status === 204) {
+    stop("left");
+    stop("right");
+    say("No pairs waiting right now; the run will ask for more soon.");
+    setTimeout(loadNext, RETRY_EMPTY_MS);
+    return;
+  }
+  if (!response.ok) {
+    const body = await response.json().catch(() => ({}));
+    say("Could not get a pair: " + (body.error || response.status) + "; trying again…", true);
+    setTimeout(loadNext, RETRY_EMPTY_MS * 2);
+    return;
+  }
+  const pair = await response.json();
+  try {
+    const [left, right] = await Promise.all([loadClip(pair.left), loadClip(pair.right)]);
+    show("left", pair.left, left);
+    show("right", pair.right, right);
+  } catch (err) {
+    say("Could not load the clips; trying again…", true);
+    setTimeout(loadNext, RETRY_EMPTY_MS);
+    return;
+  }
+  state.current = Object.assign({ labeller }, pair);
+  say("Which clip is better? Use the buttons or the arrow keys.");
+  enableAnswers(true);
+}
+
+async function answer(judgement) {
+  const current = state.current;
+  if (!current || state.busy) {
+    return;
+  }
+  state.busy = true;
+  enableAnswers(false);
+  say("Saving…");
+  try {
+    const response = await api("/api/label", {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({
+        query_id: current.query_id, judgement, labeller: current.labeller,
+      }),
+    });
+    if (response.ok) {
+      state.answered += 1;
+      refreshStatus();
+      await loadNext();
+    } else if (response.status === 404 || response.status === 409) {
+      const body = await response.json().catch(() => ({}));
+      say("That pair was no longer yours (" + (body.error || response.status) + "). Next one…");
+      await loadNext();
+    } else {
+      const body = await response.json().catch(() => ({}));
+      say("Not saved: " + (body.error || response.status) + ". Try again.", true);
+      enableAnswers(true);
+    }
+  } catch (err) {
+    say("Not saved (" + err.message + "). Try again.", true);
+    enableAnswers(true);
+  } finally {
+    state.busy = false;
+  }
+}
+
+function text(id, value) {
+  $(id).textContent = value === null || value === undefined ? "–" : String(value);
+}
+
+async function refreshStatus() {
+  let status;
+  try {
+    const response = await api("/api/status?labeller=" + encodeURIComponent(state.labeller));
+    if (!response.ok) {
+      return;
+    }
+    status = await response.json();
+  } catch (err) {
+    return;
+  }
+  $("instructions").textContent = status.instructions;
+  text("labels", status.labels);
+  text("labels-due", status.labels_due);
+  text("labels-budget", status.labels_budget);
+  text("your-labels", status.your_labels);
+  text("env-steps", status.env_steps);
+  const model = status.reward_model;
+  if (model && model.val_accuracy !== null && model.val_accuracy !== undefined) {
+    text("accuracy", (100 * model.val_accuracy).toFixed(0) + "% (model " + model.version +
+      ", " + model.n_labels + " labels)");
+  } else if (model) {
+    text("accuracy", "model " + model.version + ", not measured yet");
+  }
+  const clip = status.policy_clip;
+  if (clip && clip.segment_id !== state.policySegment) {
+    try {
+      const image = await loadClip(clip);
+      show("policy", clip, image);
+      state.policySegment = clip.segment_id;
+      $("policy-caption").textContent = "The agent now (step " + clip.env_step + ")";
+    } catch (err) {
+      // The next status poll tries again.
+    }
+  }
+}
+
+function setupAnswers() {
+  for (const button of document.querySelectorAll(".answers button")) {
+    button.addEventListener("click", () => answer(button.dataset.judgement));
+  }
+  document.addEventListener("keydown", (event) => {
+    if (event.target instanceof HTMLInputElement || event.altKey || event.ctrlKey ||
+        event.metaKey) {
+      return;
+    }
+    const judgement = KEYS[event.key];
+    if (judgement) {
+      event.preventDefault();
+      answer(judgement);
+    }
+  });
+}
+
+setupLabeller();
+setupAnswers();
+requestAnimationFrame(tick);
+refreshStatus();
+setInterval(refreshStatus, STATUS_EVERY_MS);
+loadNext();
