@@ -70,7 +70,9 @@ class Run:
     def steps(self) -> int:
         """The run's step budget if it recorded one, else the steps it took."""
         cell = _read_json(self.path / "cell.json") or {}
-        return int(cell.get("steps") or self.summary.get("steps") or self.summary["env_steps"])
+        return int(
+            cell.get("steps") or self.summary.get("steps_budget") or self.summary["env_steps"]
+        )
 
     @property
     def labels(self) -> int | None:
