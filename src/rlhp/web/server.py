@@ -394,10 +394,12 @@ class _Handler(BaseHTTPRequestHandler):
     def do_POST(self) -> None:
         self._dispatch("POST")
 
-    def _not_allowed(self) -> None:
-        self._dispatch(self.command)
-
-    do_PUT = do_DELETE = do_PATCH = do_OPTIONS = do_HEAD = do_TRACE = do_CONNECT = _not_allowed
+    def __getattr__(self, name: str) -> Any:
+        # Any other method (PUT, DELETE, even made-up ones) is routed too, to get a 405 or a
+        # 404 instead of the base class's 501, which would be a server error.
+        if name.startswith("do_"):
+            return lambda: self._dispatch(self.command)
+        raise AttributeError(name)
 
     def _dispatch(self, method: str) -> None:
         self._body_read = False

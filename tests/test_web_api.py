@@ -1,0 +1,537 @@
+"""The labelling server's HTTP API, against a real server on 127.0.0.1 and a real store."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlhp.cli import main
+from rlhp.presets import get_preset
+from rlhp.segments import Segment
+from rlhp.store import Store
+from rlhp.web.server import MAX_BODY_BYTES, LabelServer
+
+ENV_ID = "InvertedPendulum-v5"
+TOKEN = "test-token-0123456789"
+
+
+def make_run(
+    run_dir: Path,
+    n_segments: int = 4,
+    n_queries: int = 3,
+    steps: int = 5,
+    answers_wanted: int = 1,
+    env_id: str = ENV_ID,
+) -> list[int]:
+    """A run directory with real segments (a real env stepped at random) and pending queries."""
+    env = get_preset(env_id).make_env()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    segments = []
+    for k in range(n_segments):
+        obs, actions, rewards, states = [], [], [], []
+        for _ in range(steps):
+            action = env.action_space.sample()
+            o, r, _, _, info = env.step(action)
+            obs.append(o)
+            actions.append(action)
+            rewards.append(r)
+            states.append(info.get("render_state"))
+        segments.append(
+            Segment(
+                obs=np.asarray(obs, dtype=np.float32),
+                actions=np.asarray(actions),
+                true_rewards=np.asarray(rewards, dtype=np.float32),
+                states=None if states[0] is None else np.asarray(states),
+                env_step=k * steps,
+            )
+        )
+    env.close()
+    with Store(run_dir) as store:
+        store.set_meta("env_id", env_id)
+        store.set_meta("labels_due", 7)
+        store.set_meta("labels_budget", 50)
+        store.set_meta("env_steps", n_segments * steps)
+        ids = store.add_segments(segments)
+        pairs = [(ids[q % len(ids)], ids[(q + 1) % len(ids)]) for q in range(n_queries)]
+        return store.add_queries(pairs, None, "random", n_segments * steps, answers_wanted)
+
+
+class Client:
+    """A tiny HTTP client with full control over what is sent (headers, lengths, bodies)."""
+
+    def __init__(self, server: LabelServer) -> None:
+        self.server = server
+
+    def request(
+        self,
+        method: str,
+        path: str,
+        body: bytes | None = None,
+        headers: dict[str, str] | None = None,
+        token: bool = True,
+        content_length: bool = True,
+    ) -> tuple[int, dict[str, str], bytes]:
+        conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=60)
+        try:
+            conn.putrequest(method, path, skip_accept_encoding=True)
+            all_headers = {"X-Rlhp-Token": TOKEN} if token else {}
+            all_headers.update(headers or {})
+            if body is not None and content_length:
+                all_headers["Content-Length"] = str(len(body))
+            for name, value in all_headers.items():
+                conn.putheader(name, value)
+            conn.endheaders()
+            if body is not None:
+                conn.send(body)
+            response = conn.getresponse()
+            return response.status, dict(response.getheaders()), response.read()
+        finally:
+            conn.close()
+
+    def get(self, path: str, **kw) -> tuple[int, dict[str, str], bytes]:
+        return self.request("GET", path, **kw)
+
+    def next(self, labeller: str) -> tuple[int, dict]:
+        status, _, body = self.get(f"/api/next?labeller={labeller}")
+        return status, (json.loads(body) if body else {})
+
+    def label(self, query_id, judgement, labeller, raw: bytes | None = None, **kw):
+        body = raw
+        if body is None:
+            body = json.dumps(
+                {"query_id": query_id, "judgement": judgement, "labeller": labeller}
+            ).encode()
+        headers = {"Content-Type": "application/json", **kw.pop("headers", {})}
+        status, _, reply = self.request("POST", "/api/label", body, headers=headers, **kw)
+        return status, (json.loads(reply) if reply else {})
+
+
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Path:
+    make_run(tmp_path)
+    return tmp_path
+
+
+def start_server(run_dir: Path, **kw) -> LabelServer:
+    kw.setdefault("clip_size", 64)
+    return LabelServer(run_dir, token=TOKEN, **kw).start()
+
+
+@pytest.fixture
+def server(run_dir: Path):
+    srv = start_server(run_dir)
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture
+def client(server: LabelServer) -> Client:
+    return Client(server)
+
+
+def store_of(server: LabelServer) -> Store:
+    return Store(server.run_dir, create=False)
+
+
+# -- access ---------------------------------------------------------------------------------
+
+ENDPOINTS = [
+    ("GET", "/"),
+    ("GET", "/static/app.js"),
+    ("GET", "/api/next?labeller=ann"),
+    ("GET", "/api/status"),
+    ("GET", "/openapi.json"),
+    ("GET", "/clips/segment-1.jpg"),
+    ("POST", "/api/label"),
+    ("GET", "/no/such/page"),
+]
+
+
+@pytest.mark.parametrize(("method", "path"), ENDPOINTS)
+def test_every_endpoint_needs_the_token(client: Client, method: str, path: str) -> None:
+    body = b'{"query_id": 1, "judgement": "left", "labeller": "ann"}' if method == "POST" else None
+    headers = {"Content-Type": "application/json"}
+    assert client.request(method, path, body, headers=headers, token=False)[0] == 401
+    wrong = {**headers, "X-Rlhp-Token": "not-the-token"}
+    assert client.request(method, path, body, headers=wrong, token=False)[0] == 401
+    sep = "&" if "?" in path else "?"
+    status = client.request(method, f"{path}{sep}token=wrong", body, headers, token=False)[0]
+    assert status == 401
+    with store_of(client.server) as store:
+        assert store.count_labels() == 0
+        assert store.count_live_leases() == 0
+
+
+def test_token_by_query_header_or_page_cookie(client: Client) -> None:
+    status, headers, body = client.get(f"/?token={TOKEN}", token=False)
+    assert status == 200 and b"Which clip is better?" in body
+    cookie = headers["Set-Cookie"].split(";")[0]
+    assert "HttpOnly" in headers["Set-Cookie"] and "SameSite=Strict" in headers["Set-Cookie"]
+    assert headers["Referrer-Policy"] == "no-referrer"
+    status, headers, body = client.get("/static/app.js", token=False, headers={"Cookie": cookie})
+    assert status == 200 and headers["Content-Type"].startswith("text/javascript")
+    assert client.get("/api/status")[0] == 200
+    assert client.get(f"/api/status?token={TOKEN}", token=False)[0] == 200
+
+
+def test_generated_token_and_url(run_dir: Path) -> None:
+    a = LabelServer(run_dir, clip_size=64)
+    b = LabelServer(run_dir, clip_size=64)
+    try:
+        assert a.token != b.token and len(a.token) >= 24
+        assert a.url == f"http://127.0.0.1:{a.port}/?token={a.token}"
+        assert a.port != b.port
+    finally:
+        a.stop()
+        b.stop()
+
+
+def test_missing_run_dir_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    assert main(["label", str(tmp_path / "nothing-here"), "--port", "0"]) == 2
+    assert "not an rlhp run directory" in capsys.readouterr().err
+
+
+# -- static files and clips -----------------------------------------------------------------
+
+
+def test_page_and_static_files(client: Client) -> None:
+    status, headers, body = client.get("/")
+    assert status == 200 and headers["Content-Type"].startswith("text/html")
+    assert "script-src 'self'" in headers["Content-Security-Policy"]
+    status, headers, _ = client.get("/static/style.css")
+    assert status == 200 and headers["Content-Type"].startswith("text/css")
+    for path in ["/static/index.html.bak", "/static/../server.py", "/static/", "/favicon.ico"]:
+        assert client.get(path)[0] == 404, path
+
+
+def test_clips_are_served_only_from_the_clips_folder(client: Client, run_dir: Path) -> None:
+    status, pair = client.next("ann")
+    assert status == 200
+    status, headers, body = client.get(pair["left"]["url"])
+    assert status == 200 and headers["Content-Type"] == "image/jpeg" and body[:2] == b"\xff\xd8"
+    status, _, body = client.get(pair["left"]["url"].replace(".jpg", ".json"))
+    assert status == 200 and json.loads(body)["frames"] == 5
+    (run_dir / "secret.txt").write_text("secret")
+    (run_dir / "clips" / "segment-77.jpg").symlink_to(run_dir / "secret.txt")
+    (run_dir / "clips" / "notes.txt").write_text("not a clip")
+    for path in [
+        "/clips/../rlhp.sqlite",
+        "/clips/%2e%2e/rlhp.sqlite",
+        "/clips/..%2frlhp.sqlite",
+        "/clips/segment-1.jpg/../../rlhp.sqlite",
+        "/clips//etc/passwd",
+        "/clips/segment-77.jpg",
+        "/clips/notes.txt",
+        "/clips/segment-999.jpg",
+        "/clips/",
+        "/../rlhp.sqlite",
+    ]:
+        status, _, body = client.get(path)
+        assert status == 404, path
+        assert b"secret" not in body
+
+
+def test_unsupported_methods_are_405(client: Client) -> None:
+    for method, path in [("PUT", "/api/label"), ("GET", "/api/label"), ("DELETE", "/api/next"),
+                         ("POST", "/api/status"), ("PATCH", "/clips/segment-1.jpg")]:  # fmt: skip
+        status, headers, _ = client.request(method, path, b"{}" if method != "GET" else None)
+        assert status == 405, (method, path)
+        assert headers["Allow"]
+
+
+# -- leasing and answering ------------------------------------------------------------------
+
+
+def test_next_leases_answers_and_idempotent_repeats(client: Client, server: LabelServer) -> None:
+    status, pair = client.next("ann")
+    assert status == 200
+    assert pair["left"]["frames"] == 5 and pair["left"]["kind"] == "render"
+    assert client.next("ann")[1]["query_id"] == pair["query_id"], "a reload keeps the same pair"
+    assert client.next("bob")[1]["query_id"] != pair["query_id"], "one labeller per lease"
+    status, label = client.label(pair["query_id"], "left", "ann")
+    assert status == 200 and label["judgement"] == "left" and label["labeller"] == "ann"
+    with store_of(server) as store:
+        assert [(b.query_id, b.judgement, b.labeller) for b in store.labels()] == [
+            (pair["query_id"], "left", "ann")
+        ]
+    again_status, again = client.label(pair["query_id"], "left", "ann")
+    assert again_status == 200 and again["label_id"] == label["label_id"]
+    assert client.label(pair["query_id"], "right", "ann")[0] == 409
+    with store_of(server) as store:
+        assert store.count_labels() == 1
+        assert store.labels()[0].judgement == "left"
+    answered = {pair["query_id"]}
+    while True:
+        status, pair = client.next("ann")
+        if status == 204:
+            break
+        assert pair["query_id"] not in answered
+        assert client.label(pair["query_id"], "equal", "ann")[0] == 200
+        answered.add(pair["query_id"])
+    # bob still holds a lease on one of them; it was answered by ann only if not leased to bob.
+    with store_of(server) as store:
+        assert store.count_labels() == len(answered) == 2
+
+
+def _store_snapshot(server: LabelServer) -> tuple:
+    with store_of(server) as store:
+        return (
+            [(b.query_id, b.judgement, b.labeller) for b in store.labels()],
+            [(q.id, q.status) for q in store.pending_queries()],
+        )
+
+
+BAD_BODIES = [
+    (b"not json", 400),
+    (b"\xff\xfe", 400),
+    (b"[1, 2]", 422),
+    (b'"left"', 422),
+    (b"{}", 422),
+    (b'{"query_id": 1, "judgement": "left"}', 422),
+    (b'{"query_id": "1", "judgement": "left", "labeller": "ann"}', 422),
+    (b'{"query_id": true, "judgement": "left", "labeller": "ann"}', 422),
+    (b'{"query_id": 1.0, "judgement": "left", "labeller": "ann"}', 422),
+    (b'{"query_id": 0, "judgement": "left", "labeller": "ann"}', 422),
+    (b'{"query_id": 99999999999999999999999, "judgement": "left", "labeller": "ann"}', 422),
+    (b'{"query_id": 1, "judgement": "LEFT", "labeller": "ann"}', 422),
+    (b'{"query_id": 1, "judgement": null, "labeller": "ann"}', 422),
+    (b'{"query_id": 1, "judgement": "left", "labeller": ""}', 422),
+    (b'{"query_id": 1, "judgement": "left", "labeller": "' + b"x" * 65 + b'"}', 422),
+    (b'{"query_id": 1, "judgement": "left", "labeller": "ann\\n"}', 422),
+    (b'{"query_id": 1, "judgement": "left", "labeller": "<script>"}', 422),
+    (b'{"query_id": 1, "judgement": "left", "labeller": "ann", "extra": 1}', 422),
+]
+
+
+@pytest.mark.parametrize(("body", "expected"), BAD_BODIES)
+def test_malformed_answers_change_nothing(client: Client, body: bytes, expected: int) -> None:
+    assert client.next("ann")[0] == 200
+    before = _store_snapshot(client.server)
+    status, reply = client.label(None, None, None, raw=body)
+    assert status == expected and reply["error"]
+    assert _store_snapshot(client.server) == before
+
+
+def test_unknown_unleased_and_answered_queries_are_rejected(client: Client) -> None:
+    status, pair = client.next("ann")
+    qid = pair["query_id"]
+    before = _store_snapshot(client.server)
+    assert client.label(12345, "left", "ann")[0] == 404
+    assert client.label(qid, "left", "bob")[0] == 409, "leased to ann, not bob"
+    assert client.label(qid + 1, "left", "ann")[0] == 409, "never leased"
+    assert _store_snapshot(client.server) == before
+    assert client.label(qid, "right", "ann")[0] == 200
+    before = _store_snapshot(client.server)
+    assert client.label(qid, "right", "bob")[0] == 409, "already answered"
+    assert _store_snapshot(client.server) == before
+
+
+def test_expired_lease_returns_the_query_to_the_pool(run_dir: Path) -> None:
+    server = start_server(run_dir, lease_seconds=0.5)
+    client = Client(server)
+    try:
+        qid = client.next("ann")[1]["query_id"]
+        time.sleep(0.7)
+        before = _store_snapshot(server)
+        status, reply = client.label(qid, "left", "ann")
+        assert status == 409 and "expired" in reply["error"]
+        assert _store_snapshot(server) == before
+        assert client.next("bob")[1]["query_id"] == qid
+        assert client.label(qid, "left", "bob")[0] == 200
+    finally:
+        server.stop()
+
+
+def test_k_answers_per_query(tmp_path: Path) -> None:
+    make_run(tmp_path, n_queries=1, answers_wanted=2)
+    server = start_server(tmp_path)
+    client = Client(server)
+    try:
+        qid = client.next("ann")[1]["query_id"]
+        assert client.next("bob")[1]["query_id"] == qid
+        assert client.next("cat")[0] == 204
+        assert client.label(qid, "left", "ann")[0] == 200
+        assert client.label(qid, "right", "bob")[0] == 200
+        with store_of(server) as store:
+            assert store.get_query(qid).status == "answered"
+            assert sorted(b.labeller for b in store.labels()) == ["ann", "bob"]
+    finally:
+        server.stop()
+
+
+def test_request_size_and_length_are_bounded(client: Client) -> None:
+    qid = client.next("ann")[1]["query_id"]
+    before = _store_snapshot(client.server)
+    padding = " " * MAX_BODY_BYTES
+    big = f'{{"query_id": {qid}, "judgement": "left", "labeller": "ann"{padding}}}'.encode()
+    assert client.label(None, None, None, raw=big)[0] == 413
+    body = json.dumps({"query_id": qid, "judgement": "left", "labeller": "ann"}).encode()
+    assert client.label(None, None, None, raw=body, content_length=False)[0] == 411
+    assert (
+        client.label(None, None, None, raw=body, headers={"Content-Type": "text/plain"})[0] == 415
+    )
+    status, _, _ = client.request(
+        "POST",
+        "/api/label",
+        b"",
+        headers={"Content-Length": "-5", "Content-Type": "application/json"},
+    )
+    assert status == 400
+    assert _store_snapshot(client.server) == before
+    assert client.label(qid, "left", "ann")[0] == 200
+
+
+def test_next_needs_a_valid_labeller(client: Client) -> None:
+    for path in ["/api/next", "/api/next?labeller=", "/api/next?labeller=" + "a" * 65,
+                 "/api/next?labeller=%0Aann", "/api/status?labeller=%3Cb%3E"]:  # fmt: skip
+        status, _, body = client.get(path)
+        assert status == 422 and json.loads(body)["error"], path
+    with store_of(client.server) as store:
+        assert store.count_live_leases() == 0
+
+
+def test_status_shows_progress_model_and_instructions(client: Client, run_dir: Path) -> None:
+    status, _, body = client.get("/api/status?labeller=ann")
+    data = json.loads(body)
+    assert status == 200
+    assert data["labels"] == 0 and data["labels_due"] == 7 and data["labels_budget"] == 50
+    assert data["reward_model"] is None and data["pending_queries"] == 3
+    assert data["instructions"] == get_preset(ENV_ID).instructions
+    with store_of(client.server) as store:
+        store.add_model_version("model-1.pt", 12, {"val_accuracy": 0.75})
+    qid = client.next("ann")[1]["query_id"]
+    client.label(qid, "left", "ann")
+    (run_dir / "instructions.md").write_text("Prefer the clip where the pole wobbles least.\n")
+    data = json.loads(client.get("/api/status?labeller=ann")[2])
+    assert data["labels"] == 1 and data["your_labels"] == 1 and data["pending_queries"] == 2
+    assert data["reward_model"] == {"version": 1, "n_labels": 12, "val_accuracy": 0.75}
+    assert data["instructions"] == "Prefer the clip where the pole wobbles least."
+
+
+def test_policy_clip_is_the_newest_segment(run_dir: Path) -> None:
+    server = start_server(run_dir, policy_clip_seconds=0.1)
+    client = Client(server)
+    try:
+        deadline = time.monotonic() + 30
+        clip = None
+        while clip is None and time.monotonic() < deadline:
+            clip = json.loads(client.get("/api/status")[2])["policy_clip"]
+            time.sleep(0.1)
+        with store_of(server) as store:
+            newest = store.recent_segments(1)[0].id
+        assert clip is not None and clip["segment_id"] == newest
+        assert client.get(clip["url"])[0] == 200
+    finally:
+        server.stop()
+
+
+def test_render_ahead_prepares_the_next_pairs(run_dir: Path) -> None:
+    server = start_server(run_dir, render_ahead=3)
+    try:
+        with store_of(server) as store:
+            wanted = {i for q in store.pending_queries() for i in (q.left_id, q.right_id)}
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            if all(server.renderer.cached(i) is not None for i in wanted):
+                break
+            time.sleep(0.1)
+        assert all(server.renderer.cached(i) is not None for i in wanted)
+    finally:
+        server.stop()
+
+
+def test_concurrent_labellers_race_for_the_same_queries(tmp_path: Path) -> None:
+    n_queries, n_labellers = 40, 6
+    make_run(tmp_path, n_segments=4, n_queries=n_queries)
+    server = start_server(tmp_path)
+    client = Client(server)
+    accepted: list[tuple[int, str, int]] = []
+    leased: list[tuple[int, str]] = []
+    errors: list[str] = []
+    lock = threading.Lock()
+    start = threading.Barrier(n_labellers)
+
+    def labeller(name: str) -> None:
+        start.wait()
+        try:
+            while True:
+                status, pair = client.next(name)
+                if status == 204:
+                    return
+                assert status == 200, status
+                with lock:
+                    leased.append((pair["query_id"], name))
+                status, label = client.label(pair["query_id"], "left", name)
+                if status != 200:
+                    errors.append(f"{name}: {status} {label}")
+                    return
+                with lock:
+                    accepted.append((pair["query_id"], name, label["label_id"]))
+        except Exception as exc:
+            errors.append(f"{name}: {exc!r}")
+
+    threads = [threading.Thread(target=labeller, args=(f"l{k}",)) for k in range(n_labellers)]
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=120)
+    finally:
+        server.stop()
+    assert not errors
+    # No query was leased to two labellers, and each got exactly one label.
+    assert Counter(q for q, _ in leased).most_common(1)[0][1] == 1
+    assert sorted(q for q, _, _ in accepted) == sorted(set(q for q, _ in leased))
+    assert len(accepted) == n_queries
+    assert len({name for _, name, _ in accepted}) > 1, "the labellers did race"
+    with Store(tmp_path) as store:
+        stored = {(b.query_id, b.labeller, b.id) for b in store.labels()}
+        assert stored == set(accepted), "every acknowledged label is in the store"
+        assert store.count_queries("pending") == 0
+
+
+# -- OpenAPI --------------------------------------------------------------------------------
+
+
+def test_openapi_describes_every_route(client: Client) -> None:
+    status, _, body = client.get("/openapi.json")
+    spec = json.loads(body)
+    assert status == 200 and spec["openapi"].startswith("3.")
+    assert set(spec["paths"]) == {
+        "/api/next", "/api/label", "/api/status", "/clips/{name}", "/openapi.json",
+    }  # fmt: skip
+    answer = spec["components"]["schemas"]["Answer"]
+    assert answer["properties"]["judgement"]["enum"] == ["left", "right", "equal", "incomparable"]
+
+
+@pytest.mark.skipif(shutil.which("st") is None and not Path(sys.executable).with_name("st").exists(),
+                    reason="schemathesis is not installed (pip install schemathesis)")  # fmt: skip
+def test_fuzzing_the_openapi_description_finds_no_server_error(tmp_path: Path) -> None:
+    make_run(tmp_path, n_queries=20)
+    server = start_server(tmp_path)
+    st = shutil.which("st") or str(Path(sys.executable).with_name("st"))
+    try:
+        result = subprocess.run(
+            [st, "run", f"{server.base_url}/openapi.json",
+             "--header", f"X-Rlhp-Token: {TOKEN}",
+             "--checks", "not_a_server_error,status_code_conformance,content_type_conformance",
+             "--max-examples", "40", "--seed", "1", "--workers", "2",
+             "--phases", "examples,coverage,fuzzing", "--no-color"],
+            capture_output=True, text=True, timeout=240, cwd=tmp_path,
+            env={**os.environ, "SCHEMATHESIS_TELEMETRY": "false"},
+        )  # fmt: skip
+    finally:
+        server.stop()
+    assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
