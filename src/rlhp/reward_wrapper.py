@@ -1,0 +1,73 @@
+"""The VecEnv wrapper that puts r̂ in place of the reward and cuts segments from every step.
+
+The agent is an unmodified Stable-Baselines3 algorithm: it only sees this wrapper (the plug-in
+boundary of rl-teacher, without patching the agent).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from rlhp.segments import Segment, SegmentCutter
+
+RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+class LearnedRewardVecEnv(VecEnvWrapper):
+    """Replace the env reward by ``reward_fn(obs, actions)`` and report finished segments.
+
+    Args:
+        venv: environments whose ``info["true_reward"]`` holds the task's reward.
+        reward_fn: batched r̂ for ``(n_envs, ...)`` observations and actions; ``None`` keeps the
+            true reward (the ``--reward true`` baseline). It can be swapped at any time with
+            :meth:`set_reward_fn` (a new reward-model version).
+        segment_steps: segment length; ``on_segments`` receives each batch of finished segments.
+        step_offset: env steps already taken (after a resume), for segment bookkeeping.
+    """
+
+    def __init__(
+        self,
+        venv: VecEnv,
+        reward_fn: RewardFn | None,
+        segment_steps: int,
+        on_segments: Callable[[list[Segment]], None] | None = None,
+        step_offset: int = 0,
+    ) -> None:
+        super().__init__(venv)
+        self.reward_fn = reward_fn
+        self.on_segments = on_segments
+        self.cutter = SegmentCutter(venv.num_envs, segment_steps)
+        self.env_steps = step_offset
+        self._obs: np.ndarray | None = None
+        self._actions: np.ndarray | None = None
+
+    def set_reward_fn(self, reward_fn: RewardFn | None) -> None:
+        self.reward_fn = reward_fn
+
+    def reset(self) -> np.ndarray:
+        self._obs = self.venv.reset()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        assert self._obs is not None and self._actions is not None, "step before reset"
+        true = np.array([info["true_reward"] for info in infos], dtype=np.float32)
+        if self.on_segments is not None:
+            states = [info.get("render_state") for info in infos]
+            done = self.cutter.add(self._obs, self._actions, true, dones, self.env_steps, states)
+            if done:
+                self.on_segments(done)
+        if self.reward_fn is not None:
+            # One batched forward pass for the whole VecEnv step.
+            rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
+            assert rewards.shape == (self.num_envs,), f"r̂ has shape {rewards.shape}"
+        self._obs = obs
+        self.env_steps += self.num_envs
+        return obs, rewards, dones, infos

@@ -1,0 +1,136 @@
+"""`rlhp report`: scores checked by hand, and figures and tables from real tiny runs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rlhp.cli import main
+from rlhp.errors import RlhpError
+from rlhp.report import TABLE_COLUMNS, find_runs, make_report, variant_of
+
+HEADER = "env_steps,labels_used,true_return_mean,true_return_std,wall_seconds\n"
+
+
+def write_run(root: Path, name: str, curve: list[tuple[int, float]], **summary) -> Path:
+    """A run directory as `rlhp train` leaves it (the two files the report reads)."""
+    run = root / name
+    run.mkdir(parents=True)
+    rows = "".join(f"{s},0,{r},0.0,1.0\n" for s, r in curve)
+    (run / "evaluations.csv").write_text(HEADER + rows)
+    base = {
+        "env": "Task-v0",
+        "algo": "ppo",
+        "reward": "learned",
+        "seed": 0,
+        "teacher": "oracle",
+        "selection": "disagreement",
+        "ablation": None,
+        "labels_budget": 700,
+        "env_steps": curve[-1][0],
+        "labels_used": 700,
+        "true_return": curve[-1][1],
+        "random_return": 10.0,
+        "wall_seconds": 120.0,
+        "env_steps_per_second": 1000.0,
+        "reward_val_accuracy": 0.8,
+        "reward_true_correlation": 0.9,
+    }
+    (run / "summary.json").write_text(json.dumps({**base, **summary}))
+    return run
+
+
+def test_normalised_score_by_hand(tmp_path: Path) -> None:
+    true = {"reward": "true", "labels_budget": 0, "reward_val_accuracy": None}
+    write_run(tmp_path, "t0", [(0, 10.0), (100, 100.0)], **true)
+    write_run(tmp_path, "t1", [(0, 10.0), (100, 120.0)], seed=1, **true)
+    write_run(tmp_path, "f0", [(0, 10.0), (50, 40.0), (100, 60.0)])
+    write_run(tmp_path, "f1", [(0, 10.0), (100, 80.0)], seed=1)
+    write_run(tmp_path, "a0", [(0, 10.0), (100, 65.0)], ablation="target")
+    # Unfinished: an evaluations.csv without summary.json is left out.
+    (tmp_path / "half").mkdir()
+    (tmp_path / "half" / "evaluations.csv").write_text(HEADER + "10,0,1.0,0.0,1.0\n")
+
+    result = make_report([tmp_path], tmp_path / "report")
+    assert result.n_runs == 5 and result.unfinished == [(tmp_path / "half").resolve()]
+    rows = {r["variant"]: r for r in result.rows}
+    # R_true = mean(100, 120) = 110, R_random = 10: scores (60−10)/100 and (80−10)/100.
+    assert rows["true"]["normalised_score_mean"] == pytest.approx(1.0)
+    assert rows["full"]["normalised_score_mean"] == pytest.approx(0.6)
+    assert rows["full"]["normalised_score_std"] == pytest.approx(0.1)
+    assert rows["target"]["normalised_score_mean"] == pytest.approx(0.55)
+    assert rows["full"]["wall_minutes_mean"] == pytest.approx(2.0)
+    assert [r["variant"] for r in result.rows] == ["true", "full", "target"]
+
+    with result.table_csv.open() as f:
+        table = list(csv.DictReader(f))
+    assert list(table[0]) == TABLE_COLUMNS
+    assert table[0]["labels"] == "" and table[1]["labels"] == "700"
+    md = result.table_md.read_text()
+    assert "| Task-v0 | 100 | full | 700 | 2 | 70.0 ± 10.0 | 0.60 ± 0.10 |" in md
+    assert all(p.exists() and p.stat().st_size > 1000 for p in result.figures)
+
+
+def test_no_baseline_means_no_score(tmp_path: Path) -> None:
+    write_run(tmp_path, "f0", [(0, 1.0), (100, 60.0)])
+    row = make_report([tmp_path], tmp_path / "r").rows[0]
+    assert row["normalised_score_mean"] != row["normalised_score_mean"]  # NaN
+    assert "| — |" in (tmp_path / "r" / "scores.md").read_text()
+
+
+def test_variant_names_from_summaries() -> None:
+    assert variant_of({"reward": "true"}) == "true"
+    assert variant_of({"reward": "learned", "ablation": "no-ensemble"}) == "no-ensemble"
+    assert variant_of({"reward": "learned", "selection": "random"}) == "selection:random"
+    assert variant_of({"reward": "learned", "teacher": "stoc"}) == "teacher:stoc"
+    assert variant_of({"reward": "learned", "selection": "disagreement"}) == "full"
+    assert variant_of({"variant": "imitation", "reward": "learned"}) == "imitation"
+
+
+def test_report_errors(tmp_path: Path) -> None:
+    with pytest.raises(RlhpError, match="no finished runs"):
+        make_report([tmp_path], tmp_path / "r")
+    assert main(["report", str(tmp_path / "missing")]) == 2
+
+
+@pytest.fixture(scope="module")
+def real_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two real tiny `rlhp train` runs, on the true and on a learned reward."""
+    root = tmp_path_factory.mktemp("runs")
+    base = ["--env", "InvertedPendulum-v5", "--steps", "2000", "--sync", "--no-progress"]
+    base += ["--eval-every", "1000"]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "rlhp.cli", "train", *base, *extra, "--run-dir", str(root / n)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for n, extra in [("true", ["--reward", "true"]), ("full", ["--labels", "20"])]
+    ]
+    for p in procs:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err[-2000:]
+    return root
+
+
+def test_report_of_real_runs(real_runs: Path, tmp_path: Path, capsys) -> None:
+    runs, _ = find_runs([real_runs])
+    assert {r.variant for r in runs} == {"true", "full"}
+    assert all(len(r.curve) >= 2 for r in runs)
+    out = tmp_path / "report"
+    assert main(["report", str(real_runs), "--out", str(out), "--title", "tiny"]) == 0
+    assert "2 runs; wrote" in capsys.readouterr().out
+    for name in ("learning_curves.png", "learning_curves.svg", "scores.csv", "scores.md"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "learning_curves.svg").read_text().lstrip().startswith("<?xml")
+    with (out / "scores.csv").open() as f:
+        rows = {r["variant"]: r for r in csv.DictReader(f)}
+    assert rows["true"]["normalised_score_mean"] == "1.0"
+    assert rows["full"]["labels"] == "20" and float(rows["full"]["labels_used_mean"]) > 0
+    assert float(rows["full"]["env_steps_per_second_mean"]) > 0

@@ -1,0 +1,118 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from rlhp.config import RewardFitConfig
+from rlhp.reward_model import AdaptiveL2, PreferenceData, RewardModel, preference_loss
+from rlhp.segments import Segment
+
+
+def test_preference_loss_matches_hand_computation():
+    # R_left - R_right = 1; P = 0.9 * sigmoid(1) + 0.05; label "left" (mu = 1).
+    p = 0.9 / (1 + math.exp(-1.0)) + 0.05
+    loss = preference_loss(torch.tensor([3.0]), torch.tensor([2.0]), torch.tensor([1.0]), 0.1)
+    assert float(loss) == pytest.approx(-math.log(p), rel=1e-6)
+    # "equal" (mu = 1/2) averages both log-probabilities.
+    loss_eq = preference_loss(torch.tensor([3.0]), torch.tensor([2.0]), torch.tensor([0.5]), 0.1)
+    assert float(loss_eq) == pytest.approx(-0.5 * (math.log(p) + math.log(1 - p)), rel=1e-6)
+    # Without the random-answer term it is the plain Bradley-Terry cross-entropy.
+    plain = preference_loss(torch.tensor([0.0]), torch.tensor([2.0]), torch.tensor([1.0]), 0.0)
+    assert float(plain) == pytest.approx(math.log(1 + math.exp(2.0)), rel=1e-6)
+
+
+def test_random_answer_term_bounds_the_loss_of_a_confident_mistake():
+    # With eps = 0.1 a confident wrong answer costs at most -log(0.05).
+    loss = preference_loss(torch.tensor([100.0]), torch.tensor([0.0]), torch.tensor([0.0]), 0.1)
+    assert float(loss) == pytest.approx(-math.log(0.05), rel=1e-4)
+
+
+def test_adaptive_l2_moves_the_right_way():
+    l2 = AdaptiveL2(1e-3, band=(1.1, 1.5))
+    assert l2.update(train_loss=0.2, val_loss=0.5) > 1e-3  # overfitting: more regularisation
+    before = l2.value
+    assert l2.update(train_loss=0.5, val_loss=0.5) < before  # too loose a fit: less
+    before = l2.value
+    assert l2.update(train_loss=0.5, val_loss=0.65) == before  # inside the band: unchanged
+
+
+def _segments(rng, n, length=10, dim=3):
+    # The true reward is the first observation coordinate.
+    out = []
+    for _ in range(n):
+        obs = rng.normal(size=(length, dim)).astype(np.float32) + rng.normal()
+        out.append(Segment(obs, rng.normal(size=(length, 1)).astype(np.float32), obs[:, 0].copy()))
+    return out
+
+
+def _model(k=3, **kw):
+    cfg = RewardFitConfig(ensemble_size=k, **kw)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+    act_space = gym.spaces.Box(-1, 1, (1,), np.float32)
+    return RewardModel(obs_space, act_space, cfg, seed=0)
+
+
+def test_ensemble_learns_the_preferences_and_generalises():
+    rng = np.random.default_rng(0)
+    segs = _segments(rng, 700)
+    pairs = []
+    for q in range(300):
+        a, b = segs[2 * q], segs[2 * q + 1]
+        pairs.append((a, b, "left" if a.true_return > b.true_return else "right", q + 1))
+    data = PreferenceData.build(pairs, val_fraction=1 / math.e)
+    assert 0.25 < data.is_val.mean() < 0.5
+    model = _model()
+    before = model.accuracy(data, np.flatnonzero(data.is_val))
+    result = model.fit(data, epochs=40)
+    assert result.val_accuracy > 0.9 > before
+    held_out = segs[-100:]
+    pred = model.predicted_returns(held_out)
+    true = np.array([s.true_return for s in held_out])
+    assert np.corrcoef(pred, true)[0, 1] > 0.9
+
+
+def test_predict_is_one_batch_for_all_members_and_normalised():
+    model = _model()
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(4096, 3)).astype(np.float32)
+    act = rng.normal(size=(4096, 1)).astype(np.float32)
+    model.update_normalization(obs, act)
+    r = model.predict(obs, act)
+    assert r.shape == (4096,)
+    # Each member has mean 0 and std 1 on these steps; their average has mean 0.
+    assert abs(r.mean()) < 1e-4
+    assert model.member_returns(_segments(rng, 5)).shape == (3, 5)
+
+
+def test_validation_split_is_stable_across_builds():
+    rng = np.random.default_rng(2)
+    segs = _segments(rng, 40)
+    pairs = [(segs[i], segs[i + 1], "left", i + 7) for i in range(0, 40, 2)]
+    a = PreferenceData.build(pairs, 0.37)
+    b = PreferenceData.build(pairs[:10], 0.37)
+    assert (a.is_val[:10] == b.is_val).all()
+
+
+def test_target_ablation_regresses_onto_true_returns():
+    rng = np.random.default_rng(3)
+    segs = _segments(rng, 200)
+    pairs = [(segs[2 * q], segs[2 * q + 1], "left", q + 1) for q in range(100)]
+    data = PreferenceData.build(pairs, 0.3)
+    model = _model(loss="target")
+    model.fit(data, epochs=60)
+    raw = model._returns(data.obs_left, data.act_left, False).detach().mean(0).numpy()
+    assert np.corrcoef(raw, data.true_left)[0, 1] > 0.9
+
+
+def test_save_and_load_round_trip(tmp_path):
+    model = _model()
+    rng = np.random.default_rng(4)
+    obs = rng.normal(size=(50, 3)).astype(np.float32)
+    act = rng.normal(size=(50, 1)).astype(np.float32)
+    model.update_normalization(obs, act)
+    model.save(tmp_path / "m.pt")
+    other = _model()
+    other.load(tmp_path / "m.pt")
+    np.testing.assert_allclose(model.predict(obs, act), other.predict(obs, act))

@@ -1,0 +1,147 @@
+"""`rlhp sweep`: spec parsing, and real tiny sweeps locally and on a local Ray instance."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rlhp.cli import main
+from rlhp.errors import RlhpError
+from rlhp.report import make_report
+from rlhp.sweep import Cell, load_spec, parse_spec, run_sweep
+
+TINY_ARGS = {"sync": True, "eval-every": 1000}
+
+
+def tiny_spec(envs: dict, variants: list | None = None) -> dict:
+    return {
+        "name": "test",
+        "envs": envs,
+        "labels": [20],
+        "seeds": [0],
+        "variants": variants or ["true", "full"],
+        "args": TINY_ARGS,
+    }
+
+
+def test_spec_grid_and_names() -> None:
+    spec = parse_spec(
+        {
+            "envs": {"Hopper-v5": {"steps": 1000}, "Swimmer-v5": 2000},
+            "labels": [350, 700],
+            "seeds": 2,
+            "variants": [True, "full", "target", "selection:random"],
+            "args": {"eval_every": 500},
+        }
+    )
+    cells = spec.cells()
+    # The true-reward baseline runs once per env and seed, the others once per budget too.
+    assert len(cells) == 2 * (2 + 3 * 2 * 2)
+    names = {c.run_dir("OUT").as_posix() for c in cells}
+    assert "OUT/Hopper-v5/true-s1" in names
+    assert "OUT/Swimmer-v5/labels700-target-s0" in names
+    assert "OUT/Hopper-v5/labels350-selection-random-s1" in names
+    target = next(c for c in cells if c.variant == "target")
+    cmd = target.command("OUT")
+    assert cmd[cmd.index("--ablation") + 1] == "target"
+    assert cmd[cmd.index("--eval-every") + 1] == "500"
+    true = next(c for c in cells if c.variant == "true")
+    assert true.labels is None and "--reward" in true.command("OUT")
+    assert next(c for c in cells if c.env_id == "Swimmer-v5").steps == 2000
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"envs": {"Hopper-v5": {"steps": 10}}, "variants": ["nope"]}, "unknown variant"),
+        ({"envs": {"Hopper-v5": {"steps": 10}}, "args": {"seed": 3}}, "spec's structure"),
+        ({"envs": {"Hopper-v5": {"steps": 0}}}, "positive integer"),
+        ({"envs": {"Hopper-v5": {"steps": 10}}, "labels": ["x"]}, "integers"),
+        ({"envs": {"Hopper-v5": {"steps": 10}}, "seed": 1}, "unknown key"),
+        ({"labels": [1]}, "needs 'envs'"),
+    ],
+)
+def test_bad_specs_are_one_line_errors(data: dict, message: str) -> None:
+    with pytest.raises(RlhpError, match=message):
+        parse_spec(data)
+
+
+def test_shipped_specs_parse() -> None:
+    specs = Path(__file__).resolve().parent.parent / "benchmarks" / "specs"
+    sizes = {p.stem: len(load_spec(p).cells()) for p in specs.glob("*.yaml")}
+    assert {"paper-mujoco", "paper-ablations", "laptop"} <= set(sizes)
+    # 8 tasks × (3 budgets + true baseline) × 5 seeds.
+    assert sizes["paper-mujoco"] == 8 * 4 * 5
+
+
+def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) -> None:
+    spec = parse_spec(
+        tiny_spec({"InvertedPendulum-v5": {"steps": 2000}, "NoSuchEnv-v0": {"steps": 2000}})
+    )
+    result = run_sweep(spec, tmp_path, workers=2, progress=False)
+    by_env = {(o.cell.env_id, o.cell.variant): o for o in result.outcomes}
+    assert len(by_env) == 4
+    for variant in ("true", "full"):
+        ok = by_env["InvertedPendulum-v5", variant]
+        assert ok.status == "finished", ok.stderr_tail
+        assert (Path(ok.run_dir) / "summary.json").exists()
+        assert json.loads((Path(ok.run_dir) / "cell.json").read_text())["variant"] == variant
+        bad = by_env["NoSuchEnv-v0", variant]
+        assert bad.status == "failed" and bad.returncode == 2
+        assert "unknown environment" in bad.stderr_tail
+    assert not result.ok
+    assert "cell failed: NoSuchEnv-v0" in capsys.readouterr().err
+    status = json.loads((tmp_path / "sweep-status.json").read_text())
+    assert "2 finished" in status["summary"] and "2 failed" in status["summary"]
+
+    summaries = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("summary.json")}
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(json.dumps(tiny_spec({"InvertedPendulum-v5": {"steps": 2000}})))
+    # The CLI re-run skips both finished cells and leaves their run directories untouched.
+    assert main(["sweep", str(spec_file), "--out", str(tmp_path), "--no-progress"]) == 0
+    assert "0 finished, 2 skipped" in capsys.readouterr().out
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.rglob("summary.json")} == summaries
+
+    report = make_report([tmp_path], tmp_path / "report")
+    assert all(p.stat().st_size > 1000 for p in report.figures)
+    variants = {r["variant"]: r for r in report.rows}
+    assert set(variants) == {"true", "full"}
+    assert variants["true"]["normalised_score_mean"] == pytest.approx(1.0)
+
+
+def test_sweep_cli_dry_run_and_failure_exit_code(tmp_path: Path, capsys) -> None:
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(json.dumps(tiny_spec({"NoSuchEnv-v0": {"steps": 100}}, ["full"])))
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec_file), "--out", str(out), "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert "[todo]" in printed and "--env NoSuchEnv-v0" in printed and "1 cells" in printed
+    assert not (out / "NoSuchEnv-v0").exists()
+    assert main(["sweep", str(spec_file), "--out", str(out), "--no-progress"]) == 1
+    assert main(["sweep", str(tmp_path / "missing.yaml")]) == 2
+
+
+def test_partly_run_cell_is_resumed(tmp_path: Path) -> None:
+    cell = Cell("InvertedPendulum-v5", "full", 20, 0, 2000)
+    run_dir = cell.run_dir(tmp_path)
+    assert "--resume" not in cell.command(tmp_path)
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text("{}")
+    assert cell.command(tmp_path)[-1] == "--resume"
+
+
+def test_sweep_on_local_ray_instance(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        spec = parse_spec(tiny_spec({"InvertedPendulum-v5": {"steps": 2000}}))
+        result = run_sweep(spec, tmp_path, ray_address="auto", progress=False)
+    finally:
+        ray.shutdown()
+    assert [o.status for o in result.outcomes] == ["finished", "finished"], [
+        o.stderr_tail for o in result.outcomes
+    ]
+    report = make_report([tmp_path], tmp_path / "report")
+    assert report.table_md.read_text().count("InvertedPendulum-v5") == 2
