@@ -571,4 +571,7 @@ def serve(run_dir: str | Path, **kwargs: Any) -> None:
     print(f"labelling page: {server.url}", flush=True)
     if server.host not in ("127.0.0.1", "localhost", "::1"):
         print("anyone who can reach this address and has the token can label", flush=True)
-    server.serve_forever()
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        print("labelling page stopped", flush=True)

@@ -40,6 +40,12 @@ function setupLabeller() {
   }
   state.labeller = name;
   input.value = name;
+  // Enter leaves the field, so that the arrow keys answer again.
+  input.addEventListener("keydown", (event) => {
+    if (event.key === "Enter") {
+      input.blur();
+    }
+  });
   input.addEventListener("input", () => {
     const value = input.value.trim();
     const ok = LABELLER_RE.test(value);

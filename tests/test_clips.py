@@ -1,0 +1,151 @@
+"""Clip rendering: real MuJoCo states replayed headless, plots where there is no state."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from rlhp.presets import get_preset
+from rlhp.segments import Segment
+from rlhp.web.clips import (
+    MAX_CLIP_SECONDS,
+    MIN_CLIP_SECONDS,
+    ClipRenderer,
+    clip_fps,
+    frame_indices,
+    sprite_sheet,
+)
+
+
+def stepped_segment(env_id: str, steps: int, seed: int = 0, segment_id: int = 1) -> Segment:
+    """A segment of a real env driven by random actions (render states kept if it has them)."""
+    env = get_preset(env_id).make_env()
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    obs, actions, rewards, states = [], [], [], []
+    for _ in range(steps):
+        action = env.action_space.sample()
+        o, r, _, _, info = env.step(action)
+        obs.append(o)
+        actions.append(action)
+        rewards.append(r)
+        states.append(info.get("render_state"))
+    env.close()
+    return Segment(
+        obs=np.asarray(obs, dtype=np.float32),
+        actions=np.asarray(actions),
+        true_rewards=np.asarray(rewards, dtype=np.float32),
+        states=None if states[0] is None else np.asarray(states),
+        env_step=100,
+        id=segment_id,
+    )
+
+
+def tiles(path: Path, clip) -> list[np.ndarray]:
+    sheet = np.asarray(Image.open(path).convert("RGB"))
+    rows = -(-clip.frames // clip.columns)
+    assert sheet.shape == (rows * clip.height, clip.columns * clip.width, 3)
+    out = []
+    for k in range(clip.frames):
+        r, c = divmod(k, clip.columns)
+        out.append(
+            sheet[r * clip.height : (r + 1) * clip.height, c * clip.width : (c + 1) * clip.width]
+        )
+    return out
+
+
+@pytest.fixture
+def renderer(tmp_path: Path):
+    r = ClipRenderer(tmp_path, "HalfCheetah-v5", size=64)
+    yield r
+    r.close()
+
+
+def test_mujoco_clip_replays_the_stored_states(renderer: ClipRenderer, tmp_path: Path) -> None:
+    segment = stepped_segment("HalfCheetah-v5", steps=12)
+    clip = renderer.clip(segment)
+    assert clip.kind == "render" and clip.frames == 12 and clip.segment_id == 1
+    assert (clip.width, clip.height) == (64, 64) and clip.env_step == 100
+    frames = tiles(tmp_path / "clips" / clip.name, clip)
+    assert all(f.std() > 5 for f in frames), "every frame shows a scene, not a blank"
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 1, "the body moves"
+    assert renderer.cached(1) == clip
+
+
+def test_same_state_renders_the_same_frame(renderer: ClipRenderer) -> None:
+    segment = stepped_segment("HalfCheetah-v5", steps=2)
+    segment.states = np.stack([segment.states[0], segment.states[0]])
+    frames, kind, _ = renderer.render_frames(segment)
+    assert kind == "render"
+    np.testing.assert_array_equal(frames[0], frames[1])
+
+
+def test_clips_are_cached_on_disk(renderer: ClipRenderer, tmp_path: Path) -> None:
+    segment = stepped_segment("HalfCheetah-v5", steps=3)
+    first = renderer.clip(segment)
+    sprite = tmp_path / "clips" / first.name
+    stamp = sprite.stat().st_mtime_ns
+    again = ClipRenderer(tmp_path, "HalfCheetah-v5", size=64)
+    try:
+        assert again.clip(segment) == first
+    finally:
+        again.close()
+    assert sprite.stat().st_mtime_ns == stamp
+    assert sorted(p.name for p in (tmp_path / "clips").iterdir()) == [
+        "segment-1.jpg",
+        "segment-1.json",
+    ]
+
+
+def test_segment_without_state_is_an_honest_plot(tmp_path: Path) -> None:
+    segment = stepped_segment("CartPole-v1", steps=10)
+    assert segment.states is None
+    renderer = ClipRenderer(tmp_path, "CartPole-v1", size=96)
+    try:
+        clip = renderer.clip(segment)
+    finally:
+        renderer.close()
+    assert clip.kind == "plot" and clip.frames == 10
+    frames = tiles(tmp_path / "clips" / clip.name, clip)
+    assert all(f.std() > 5 for f in frames)
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).max() > 100, "cursor moves"
+
+
+def test_image_observations_are_shown_as_they_are(tmp_path: Path) -> None:
+    # A bright square moving across a dark frame, as an Atari-like pixel observation.
+    obs = np.full((6, 32, 32, 3), 30, dtype=np.uint8)
+    for k in range(6):
+        obs[k, 8:16, 4 * k : 4 * k + 8] = 230
+    segment = Segment(obs, np.zeros(6), np.zeros(6, dtype=np.float32), id=3)
+    renderer = ClipRenderer(tmp_path, None)
+    try:
+        clip = renderer.clip(segment)
+    finally:
+        renderer.close()
+    assert clip.kind == "pixels" and clip.frames == 6 and clip.width == 32
+    frames = tiles(tmp_path / "clips" / clip.name, clip)
+    # JPEG is lossy: the tiles are close to the observations, not equal.
+    assert np.abs(frames[4].astype(int) - obs[4].astype(int)).mean() < 8
+    assert np.abs(frames[4].astype(int) - obs[0].astype(int)).mean() > 20
+
+
+def test_long_segments_are_sampled_evenly_and_play_for_one_to_two_seconds() -> None:
+    assert list(frame_indices(5, 60)) == [0, 1, 2, 3, 4]
+    picked = frame_indices(200, 50)
+    assert len(picked) == 50 and picked[0] == 0 and picked[-1] == 199
+    assert clip_fps(60, 60, 0.008) == pytest.approx(60 / MIN_CLIP_SECONDS)
+    assert clip_fps(60, 60, 0.05) == pytest.approx(60 / MAX_CLIP_SECONDS)
+    assert clip_fps(30, 30, 0.05) == pytest.approx(20.0)
+
+
+def test_sprite_sheet_tiles_frames_in_order() -> None:
+    frames = [np.full((4, 6, 3), 20 * k, dtype=np.uint8) for k in range(5)]
+    sheet, columns = sprite_sheet(frames)
+    assert columns == 3 and sheet.size == (18, 8)
+    pixels = np.asarray(sheet)
+    assert pixels[0, 0, 0] == 0 and pixels[0, 6, 0] == 20 and pixels[4, 0, 0] == 60
+    with pytest.raises(ValueError):
+        sprite_sheet([])

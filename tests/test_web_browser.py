@@ -1,0 +1,110 @@
+"""The labelling page in a real browser: Debian's headless Chromium driven by Playwright."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from rlhp.store import Store
+from rlhp.web.server import LabelServer
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+pytestmark = pytest.mark.skipif(
+    not CHROMIUM.exists(), reason="needs Debian's chromium (apt-get install chromium)"
+)
+
+
+def wait_for_labels(store: Store, n: int, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while store.count_labels() < n and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def frames(page) -> list[int | None]:
+    return page.evaluate(
+        "() => ['left', 'right'].map((id) => {"
+        "  const f = document.getElementById(id).dataset.frame;"
+        "  return f === undefined ? null : Number(f); })"
+    )
+
+
+def lit_pixels(page, canvas_id: str) -> int:
+    """How many pixels of a canvas differ from its first pixel (0 for a blank canvas)."""
+    return page.evaluate(
+        "(id) => { const c = document.getElementById(id);"
+        "  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+        "  let n = 0; for (let i = 0; i < d.length; i += 4) {"
+        "    if (Math.abs(d[i] - d[0]) + Math.abs(d[i+1] - d[1]) + Math.abs(d[i+2] - d[2]) > 30) n++; }"
+        "  return n; }",
+        canvas_id,
+    )
+
+
+def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
+    playwright = pytest.importorskip("playwright.sync_api")
+    from test_web_api import TOKEN, make_run
+
+    make_run(tmp_path, n_segments=4, n_queries=3, steps=12)
+    server = LabelServer(tmp_path, token=TOKEN, clip_size=96).start()
+    store = Store(tmp_path, create=False)
+    try:
+        with playwright.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page()
+                errors: list[str] = []
+                page.on("pageerror", lambda exc: errors.append(str(exc)))
+                page.goto(server.url)
+                # The name a labeller typed earlier is kept in localStorage and used from the start.
+                page.evaluate("() => localStorage.setItem('rlhpLabeller', 'tester')")
+                page.reload()
+                assert page.input_value("#labeller") == "tester"
+                page.wait_for_function(
+                    "() => !document.getElementById('answer-left').disabled", timeout=60_000
+                )
+                # Both clips play: the frame advances on both canvases, in step, and shows a scene.
+                first = frames(page)
+                page.wait_for_timeout(400)
+                later = frames(page)
+                assert None not in first and None not in later
+                assert later[0] != first[0] and later[1] != first[1]
+                assert abs(later[0] - later[1]) <= 1, "the two clips play in sync"
+                assert lit_pixels(page, "left") > 100 and lit_pixels(page, "right") > 100
+                shown = page.evaluate("() => window.rlhp.current.query_id")
+                assert page.inner_text("#instructions").startswith("Look at the clips")
+
+                page.keyboard.press("ArrowLeft")
+                wait_for_labels(store, 1)
+                page.wait_for_function(
+                    f"() => window.rlhp.current && window.rlhp.current.query_id !== {shown}"
+                    " && !document.getElementById('answer-right').disabled",
+                    timeout=60_000,
+                )
+                page.click("#answer-right")
+                wait_for_labels(store, 2)
+                page.wait_for_function(
+                    "() => document.getElementById('labels').textContent === '2'", timeout=30_000
+                )
+                assert not errors
+            finally:
+                browser.close()
+        labels = store.labels()
+        assert [(b.judgement, b.labeller) for b in labels] == [
+            ("left", "tester"),
+            ("right", "tester"),
+        ]
+        assert labels[0].query_id == shown and labels[1].query_id != shown
+    finally:
+        store.close()
+        server.stop()
