@@ -13,7 +13,10 @@ from rlhp.store import SCHEMA_VERSION, Store
 
 def rlhp(*args, cwd=None):
     return subprocess.run(
-        [sys.executable, "-m", "rlhp.cli", *args], capture_output=True, text=True, cwd=cwd,
+        [sys.executable, "-m", "rlhp.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
         timeout=300,
     )
 
@@ -38,8 +41,19 @@ def assert_one_line_error(proc, pattern):
 def finished_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("runs") / "pendulum"
     proc = rlhp(
-        "train", "--env", "Pendulum-v1", "--steps", "2000", "--labels", "20",
-        "--run-dir", str(run_dir), "--sync", "--no-progress", "--eval-every", "1000",
+        "train",
+        "--env",
+        "Pendulum-v1",
+        "--steps",
+        "2000",
+        "--labels",
+        "20",
+        "--run-dir",
+        str(run_dir),
+        "--sync",
+        "--no-progress",
+        "--eval-every",
+        "1000",
     )
     assert proc.returncode == 0, proc.stderr
     return run_dir
@@ -55,7 +69,10 @@ def finished_run(tmp_path_factory):
         (["--env", "CartPole-v1", "--algo", "sac"], "sac cannot act in the Discrete action space"),
         (["--env", "Pendulum-v1", "--algo", "dqn9"], "unknown --algo"),
         (["--env", "Pendulum-v1", "--teacher", "wizard"], "unknown --teacher"),
-        (["--env", "Pendulum-v1", "--teacher", "python:nope_mod:f"], "cannot import teacher module"),
+        (
+            ["--env", "Pendulum-v1", "--teacher", "python:nope_mod:f"],
+            "cannot import teacher module",
+        ),
         (["--env", "Pendulum-v1", "--ablation", "everything"], "unknown --ablation"),
     ],
 )
@@ -105,9 +122,19 @@ def test_teacher_callable_that_raises(tmp_path):
     )
     run_dir = tmp_path / "run"
     proc = rlhp(
-        "train", "--env", "Pendulum-v1", "--steps", "2000", "--labels", "10",
-        "--teacher", f"python:{tmp_path / 'my_teacher.py'}:judge", "--run-dir", str(run_dir),
-        "--sync", "--no-progress",
+        "train",
+        "--env",
+        "Pendulum-v1",
+        "--steps",
+        "2000",
+        "--labels",
+        "10",
+        "--teacher",
+        f"python:{tmp_path / 'my_teacher.py'}:judge",
+        "--run-dir",
+        str(run_dir),
+        "--sync",
+        "--no-progress",
     )
     assert_one_line_error(proc, "raised RuntimeError: the teacher fell asleep")
     # The store the run had opened is intact and readable; no summary pretends it finished.
@@ -118,8 +145,17 @@ def test_teacher_callable_that_raises(tmp_path):
 def test_summary_has_the_contract_fields(finished_run):
     summary = json.loads((finished_run / "summary.json").read_text())
     for key in [
-        "env", "algo", "reward", "env_steps", "labels_used", "true_return", "random_return",
-        "wall_seconds", "env_steps_per_second", "reward_val_accuracy", "reward_true_correlation",
+        "env",
+        "algo",
+        "reward",
+        "env_steps",
+        "labels_used",
+        "true_return",
+        "random_return",
+        "wall_seconds",
+        "env_steps_per_second",
+        "reward_val_accuracy",
+        "reward_true_correlation",
     ]:
         assert key in summary
     assert summary["env_steps"] <= 2000 and summary["labels_used"] <= 20

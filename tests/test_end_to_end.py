@@ -9,15 +9,20 @@ from rlhp.training import train
 
 def test_short_run_beats_random_on_true_reward(tmp_path):
     cfg = TrainConfig(
-        env_id="InvertedPendulum-v5", steps=30_000, labels=120, seed=0,
-        run_dir=str(tmp_path / "ip"), eval_every=10_000, progress=False,
+        env_id="HalfCheetah-v5",
+        steps=15_000,
+        labels=100,
+        seed=0,
+        run_dir=str(tmp_path / "hc"),
+        eval_every=5_000,
+        progress=False,
     )
     summary = train(cfg)
-    assert summary["env_steps"] <= 30_000
-    assert summary["labels_used"] <= 120
-    # The random policy keeps the pole up for a handful of steps; learning from the oracle's
-    # judgements alone (the agent never sees the true reward) must do far better.
-    assert summary["true_return"] > summary["random_return"] + 50, summary
-    rows = list(csv.DictReader(open(tmp_path / "ip" / "evaluations.csv")))
+    assert summary["env_steps"] <= 15_000
+    assert summary["labels_used"] <= 100
+    # Learning from the oracle's judgements alone (the agent never sees the true reward) the
+    # cheetah must run forward, well past what random actions achieve.
+    assert summary["true_return"] > summary["random_return"] + 150, summary
+    rows = list(csv.DictReader((tmp_path / "hc" / "evaluations.csv").read_text().splitlines()))
     assert int(rows[-1]["env_steps"]) == summary["env_steps"]
-    assert json.loads((tmp_path / "ip" / "summary.json").read_text()) == summary
+    assert json.loads((tmp_path / "hc" / "summary.json").read_text()) == summary

@@ -37,7 +37,7 @@ def test_hopper_true_reward_has_no_control_cost_and_no_alive_bonus_when_fallen()
 def test_action_penalty_is_added_back():
     env = PRESETS["Pendulum-v1"].make_env()
     env.reset(seed=0)
-    _, r, *_ , info = env.step(np.array([2.0], dtype=np.float32))
+    _, r, *_, info = env.step(np.array([2.0], dtype=np.float32))
     assert info["true_reward"] == pytest.approx(r)
     # Pendulum-v1's own reward charges 0.001·u² = 0.004 more than the true reward here.
     unwrapped = PRESETS["Pendulum-v1"].make_env()
@@ -117,7 +117,11 @@ def test_store_survives_a_reopen(tmp_path):
     assert again.schema_version == SCHEMA_VERSION
     assert again.get_meta("env_id") == "HalfCheetah-v5"
     (label,) = again.labels()
-    assert (label.judgement, label.labeller, label.left_id, label.right_id) == ("right", "alice", *ids)
+    assert (label.judgement, label.labeller, label.left_id, label.right_id) == (
+        "right",
+        "alice",
+        *ids,
+    )
     left, right = again.get_segments([label.left_id, label.right_id])
     assert left.true_return == pytest.approx(4.0) and right.true_return == pytest.approx(8.0)
     assert again.get_query(q).status == "answered"

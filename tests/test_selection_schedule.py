@@ -21,7 +21,9 @@ def test_disagreement_picks_the_most_disputed_pair():
             [0.9, 0.4, 0.50, 0.3],
         ]
     )
-    chosen, scores = select(DisagreementSelector(), np.zeros((4, 2)), p_left, 2, np.random.default_rng(0))
+    chosen, scores = select(
+        DisagreementSelector(), np.zeros((4, 2)), p_left, 2, np.random.default_rng(0)
+    )
     assert chosen[0] == 2
     assert scores[0] == pytest.approx(p_left[:, 2].var())
 

@@ -38,7 +38,8 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--run-dir", default=None, help="run directory (default: runs/ENV-sSEED)")
     p.add_argument("--algo", default="ppo", help="|".join(C.ALGOS))
     p.add_argument(
-        "--teacher", default="oracle",
+        "--teacher",
+        default="oracle",
         help="|".join(C.SYNTHETIC_TEACHERS) + "|human|python:MODULE:FUNC",
     )
     p.add_argument("--selection", default="disagreement", help="|".join(C.SELECTIONS))
@@ -46,7 +47,9 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ablation", default=None, help="|".join(C.ABLATIONS))
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: preset)")
     p.add_argument("--segment-steps", type=int, default=None, help="segment length in steps")
-    p.add_argument("--eval-every", type=_positive_int, default=None, help="env steps between evaluations")
+    p.add_argument(
+        "--eval-every", type=_positive_int, default=None, help="env steps between evaluations"
+    )
     p.add_argument("--sync", action="store_true", help="one deterministic process")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     p.add_argument("--host", default="127.0.0.1", help="labelling server address (--teacher human)")

@@ -48,6 +48,8 @@ class RewardFitConfig:
     lr: float = 3e-4
     batch_size: int = 64
     epochs_per_fit: int = 30
+    # Caps one round's gradient steps, so a fit costs the same with 50 labels or 5,000.
+    max_steps_per_fit: int = 150
     pretrain_epochs: int = 200
     loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
 
@@ -78,7 +80,9 @@ class TrainConfig:
     eval_every: int = 25_000
     eval_episodes: int = 5
     final_eval_episodes: int = 10
-    label_rounds: int = 40
+    # Labels are asked for and the reward model refitted every steps/100 env steps, within
+    # [1,000, 10,000] (the paper's asynchronous fitting runs continuously).
+    round_every: int | None = None
     checkpoint_every: int = 50_000
     max_label_lag: int | None = None
     progress: bool = True
@@ -100,7 +104,9 @@ class TrainConfig:
         if self.reward not in ("learned", "true"):
             raise RlhpError(f"--reward must be 'learned' or 'true', got {self.reward!r}")
         if self.ablation is not None and self.ablation not in ABLATIONS:
-            raise RlhpError(f"unknown --ablation {self.ablation!r}; choose from {', '.join(ABLATIONS)}")
+            raise RlhpError(
+                f"unknown --ablation {self.ablation!r}; choose from {', '.join(ABLATIONS)}"
+            )
         if not (
             self.teacher in SYNTHETIC_TEACHERS
             or self.teacher == "human"

@@ -59,12 +59,12 @@ class RewardFitter:
     def labelled_segment_ids(self) -> set[int]:
         return {s.id for p in self._pairs for s in p[:2] if s.id is not None}
 
-    def fit_and_publish(self, epochs: int) -> dict | None:
+    def fit_and_publish(self, epochs: int, max_steps: int | None = None) -> dict | None:
         """One fit, the normalisation refreshed on recent behaviour, and a new version."""
         data = self.dataset()
         if data is None:
             return None
-        result = self.model.fit(data, epochs)
+        result = self.model.fit(data, epochs, max_steps)
         recent = self.store.recent_segments(self.norm_segments)
         if recent:
             self.model.update_normalization(

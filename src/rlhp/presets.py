@@ -26,8 +26,12 @@ SEGMENT_STEPS_RANGE = (15, 60)
 # Paper A.1: label rate proportional to 2e6 / (T + 2e6) for the robotics tasks.
 MUJOCO_LABEL_RATE_C = 2e6
 
-_ZOO_MUJOCO_NET = {"log_std_init": -2.0, "ortho_init": False, "activation_fn": "relu",
-                   "net_arch": {"pi": [256, 256], "vf": [256, 256]}}
+_ZOO_MUJOCO_NET = {
+    "log_std_init": -2.0,
+    "ortho_init": False,
+    "activation_fn": "relu",
+    "net_arch": {"pi": [256, 256], "vf": [256, 256]},
+}
 
 
 @dataclass(frozen=True)
@@ -51,7 +55,9 @@ class EnvPreset:
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """One environment with the fixed horizon and the true reward recorded in ``info``."""
         env = gym.make(
-            self.env_id, max_episode_steps=self.horizon, render_mode=render_mode,
+            self.env_id,
+            max_episode_steps=self.horizon,
+            render_mode=render_mode,
             **self.env_kwargs,
         )
         env = FixedHorizon(env, self.horizon, self.on_termination, self.termination_penalty)
@@ -80,48 +86,99 @@ PRESETS: dict[str, EnvPreset] = {
     p.env_id: p
     for p in [
         _mujoco(
-            "HalfCheetah-v5", 0.05,
-            {"batch_size": 64, "n_steps": 512, "gamma": 0.98, "learning_rate": 2.0633e-05,
-             "ent_coef": 0.000401762, "clip_range": 0.1, "n_epochs": 20, "gae_lambda": 0.92,
-             "max_grad_norm": 0.8, "vf_coef": 0.58096, "policy_kwargs": _ZOO_MUJOCO_NET},
+            "HalfCheetah-v5",
+            0.05,
+            {
+                "batch_size": 64,
+                "n_steps": 512,
+                "gamma": 0.98,
+                "learning_rate": 2.0633e-05,
+                "ent_coef": 0.000401762,
+                "clip_range": 0.1,
+                "n_epochs": 20,
+                "gae_lambda": 0.92,
+                "max_grad_norm": 0.8,
+                "vf_coef": 0.58096,
+                "policy_kwargs": _ZOO_MUJOCO_NET,
+            },
             env_kwargs={"ctrl_cost_weight": 0.0},
             instructions="Look at the clips and select the one in which the cheetah runs forward (to the right) faster.",
         ),
         _mujoco(
-            "Hopper-v5", 0.008,
-            {"batch_size": 32, "n_steps": 512, "gamma": 0.999, "learning_rate": 9.80828e-05,
-             "ent_coef": 0.00229519, "clip_range": 0.2, "n_epochs": 5, "gae_lambda": 0.99,
-             "max_grad_norm": 0.7, "vf_coef": 0.835671, "policy_kwargs": _ZOO_MUJOCO_NET},
+            "Hopper-v5",
+            0.008,
+            {
+                "batch_size": 32,
+                "n_steps": 512,
+                "gamma": 0.999,
+                "learning_rate": 9.80828e-05,
+                "ent_coef": 0.00229519,
+                "clip_range": 0.2,
+                "n_epochs": 5,
+                "gae_lambda": 0.99,
+                "max_grad_norm": 0.7,
+                "vf_coef": 0.835671,
+                "policy_kwargs": _ZOO_MUJOCO_NET,
+            },
             env_kwargs={"ctrl_cost_weight": 0.0, "terminate_when_unhealthy": False},
             instructions=_WALK,
         ),
         _mujoco(
-            "Walker2d-v5", 0.008,
-            {"batch_size": 32, "n_steps": 512, "gamma": 0.99, "learning_rate": 5.05041e-05,
-             "ent_coef": 0.000585045, "clip_range": 0.1, "n_epochs": 20, "gae_lambda": 0.95,
-             "max_grad_norm": 1.0, "vf_coef": 0.871923, "policy_kwargs": _ZOO_MUJOCO_NET},
+            "Walker2d-v5",
+            0.008,
+            {
+                "batch_size": 32,
+                "n_steps": 512,
+                "gamma": 0.99,
+                "learning_rate": 5.05041e-05,
+                "ent_coef": 0.000585045,
+                "clip_range": 0.1,
+                "n_epochs": 20,
+                "gae_lambda": 0.95,
+                "max_grad_norm": 1.0,
+                "vf_coef": 0.871923,
+                "policy_kwargs": _ZOO_MUJOCO_NET,
+            },
             env_kwargs={"ctrl_cost_weight": 0.0, "terminate_when_unhealthy": False},
             instructions=_WALK,
         ),
         _mujoco(
-            "Swimmer-v5", 0.04,
-            {"gamma": 0.9999, "n_steps": 1024, "batch_size": 256, "learning_rate": 6e-4,
-             "gae_lambda": 0.98, "ent_coef": 0.001},
+            "Swimmer-v5",
+            0.04,
+            {
+                "gamma": 0.9999,
+                "n_steps": 1024,
+                "batch_size": 256,
+                "learning_rate": 6e-4,
+                "gae_lambda": 0.98,
+                "ent_coef": 0.001,
+            },
             env_kwargs={"ctrl_cost_weight": 0.0},
             n_envs=4,
             instructions="Look at the clips and select the one in which the swimmer moves forward (to the right) faster.",
         ),
         _mujoco(
-            "Ant-v5", 0.05,
+            "Ant-v5",
+            0.05,
             {"ent_coef": 0.01},
             env_kwargs={"ctrl_cost_weight": 0.0, "terminate_when_unhealthy": False},
             instructions=_WALK,
         ),
         _mujoco(
-            "Reacher-v5", 0.02,
-            {"batch_size": 32, "n_steps": 512, "gamma": 0.9, "learning_rate": 0.000104019,
-             "ent_coef": 7.52585e-08, "clip_range": 0.3, "n_epochs": 5, "gae_lambda": 1.0,
-             "max_grad_norm": 0.9, "vf_coef": 0.950368},
+            "Reacher-v5",
+            0.02,
+            {
+                "batch_size": 32,
+                "n_steps": 512,
+                "gamma": 0.9,
+                "learning_rate": 0.000104019,
+                "ent_coef": 7.52585e-08,
+                "clip_range": 0.3,
+                "n_epochs": 5,
+                "gae_lambda": 1.0,
+                "max_grad_norm": 0.9,
+                "vf_coef": 0.950368,
+            },
             env_kwargs={"reward_control_weight": 0.0},
             horizon=50,
             # The episode is 50 steps (1 s); a 1.5 s segment would not fit in it.
@@ -129,45 +186,106 @@ PRESETS: dict[str, EnvPreset] = {
             instructions="Look at the clips and select the one in which the arm's tip stays closer to the red target.",
         ),
         _mujoco(
-            "InvertedPendulum-v5", 0.04,
-            {"batch_size": 64, "n_steps": 32, "gamma": 0.999, "learning_rate": 0.000222425,
-             "ent_coef": 1.37976e-07, "clip_range": 0.4, "n_epochs": 5, "gae_lambda": 0.9,
-             "max_grad_norm": 0.3, "vf_coef": 0.19816},
+            "InvertedPendulum-v5",
+            0.04,
+            {
+                "batch_size": 64,
+                "n_steps": 32,
+                "gamma": 0.999,
+                "learning_rate": 0.000222425,
+                "ent_coef": 1.37976e-07,
+                "clip_range": 0.4,
+                "n_epochs": 5,
+                "gae_lambda": 0.9,
+                "max_grad_norm": 0.3,
+                "vf_coef": 0.19816,
+            },
             instructions="Look at the clips and select the one in which the pole stays upright.",
         ),
         _mujoco(
-            "InvertedDoublePendulum-v5", 0.05,
-            {"batch_size": 512, "n_steps": 128, "gamma": 0.98, "learning_rate": 0.000155454,
-             "ent_coef": 1.05057e-06, "clip_range": 0.4, "n_epochs": 10, "gae_lambda": 0.8,
-             "max_grad_norm": 0.5, "vf_coef": 0.695929},
+            "InvertedDoublePendulum-v5",
+            0.05,
+            {
+                "batch_size": 512,
+                "n_steps": 128,
+                "gamma": 0.98,
+                "learning_rate": 0.000155454,
+                "ent_coef": 1.05057e-06,
+                "clip_range": 0.4,
+                "n_epochs": 10,
+                "gae_lambda": 0.8,
+                "max_grad_norm": 0.5,
+                "vf_coef": 0.695929,
+            },
             instructions="Look at the clips and select the one in which the double pole stays upright and still.",
         ),
         EnvPreset(
-            env_id="CartPole-v1", horizon=500, segment_steps=_segment_steps(0.02),
-            n_envs=8, normalize=False,
-            algo_kwargs={"ppo": {"n_steps": 32, "batch_size": 256, "gae_lambda": 0.8,
-                                 "gamma": 0.98, "n_epochs": 20, "ent_coef": 0.0,
-                                 "learning_rate": 0.001, "clip_range": 0.2}},
+            env_id="CartPole-v1",
+            horizon=500,
+            segment_steps=_segment_steps(0.02),
+            n_envs=8,
+            normalize=False,
+            algo_kwargs={
+                "ppo": {
+                    "n_steps": 32,
+                    "batch_size": 256,
+                    "gae_lambda": 0.8,
+                    "gamma": 0.98,
+                    "n_epochs": 20,
+                    "ent_coef": 0.0,
+                    "learning_rate": 0.001,
+                    "clip_range": 0.2,
+                }
+            },
             instructions="Look at the clips and select the one in which the pole stays upright and the cart stays near the centre.",
         ),
         EnvPreset(
-            env_id="Pendulum-v1", horizon=200, segment_steps=_segment_steps(0.05),
+            env_id="Pendulum-v1",
+            horizon=200,
+            segment_steps=_segment_steps(0.05),
             # Pendulum-v1 charges 0.001·u² for torque; a person cannot see torque.
-            action_penalty=0.001, n_envs=4, normalize=False, label_rate_c=2e5,
-            algo_kwargs={"ppo": {"n_steps": 1024, "gae_lambda": 0.95, "gamma": 0.9,
-                                 "n_epochs": 10, "ent_coef": 0.0, "learning_rate": 1e-3,
-                                 "clip_range": 0.2, "use_sde": True, "sde_sample_freq": 4}},
+            action_penalty=0.001,
+            n_envs=4,
+            normalize=False,
+            label_rate_c=2e5,
+            algo_kwargs={
+                "ppo": {
+                    "n_steps": 1024,
+                    "gae_lambda": 0.95,
+                    "gamma": 0.9,
+                    "n_epochs": 10,
+                    "ent_coef": 0.0,
+                    "learning_rate": 1e-3,
+                    "clip_range": 0.2,
+                    "use_sde": True,
+                    "sde_sample_freq": 4,
+                }
+            },
             instructions="Look at the clips and select the one in which the pendulum is closer to upright and steadier.",
         ),
         EnvPreset(
-            env_id="MountainCarContinuous-v0", horizon=999, segment_steps=50,
+            env_id="MountainCarContinuous-v0",
+            horizon=999,
+            segment_steps=50,
             # MountainCarContinuous-v0 charges 0.1·a² for power; removed as a torque penalty.
-            action_penalty=0.1, label_rate_c=2e5,
-            algo_kwargs={"ppo": {"batch_size": 256, "n_steps": 8, "gamma": 0.9999,
-                                 "learning_rate": 7.77e-05, "ent_coef": 0.00429,
-                                 "clip_range": 0.1, "n_epochs": 10, "gae_lambda": 0.9,
-                                 "max_grad_norm": 5.0, "vf_coef": 0.19, "use_sde": True,
-                                 "policy_kwargs": {"log_std_init": -3.29, "ortho_init": False}}},
+            action_penalty=0.1,
+            label_rate_c=2e5,
+            algo_kwargs={
+                "ppo": {
+                    "batch_size": 256,
+                    "n_steps": 8,
+                    "gamma": 0.9999,
+                    "learning_rate": 7.77e-05,
+                    "ent_coef": 0.00429,
+                    "clip_range": 0.1,
+                    "n_epochs": 10,
+                    "gae_lambda": 0.9,
+                    "max_grad_norm": 5.0,
+                    "vf_coef": 0.19,
+                    "use_sde": True,
+                    "policy_kwargs": {"log_std_init": -3.29, "ortho_init": False},
+                }
+            },
             instructions="Look at the clips and select the one in which the car gets higher up the right hill.",
         ),
     ]
@@ -200,4 +318,3 @@ def get_preset(env_id: str) -> EnvPreset:
         hint = f" (did you mean {close[0]}?)" if close else ""
         raise RlhpError(f"unknown environment {env_id!r}{hint}")
     return generic_preset(env_id)
-

@@ -125,8 +125,13 @@ class AdaptiveL2:
     times the training loss". Too high a ratio means overfitting: more weight decay.
     """
 
-    def __init__(self, value: float, band: tuple[float, float] = (1.1, 1.5), factor: float = 1.5,
-                 bounds: tuple[float, float] = (1e-7, 10.0)) -> None:
+    def __init__(
+        self,
+        value: float,
+        band: tuple[float, float] = (1.1, 1.5),
+        factor: float = 1.5,
+        bounds: tuple[float, float] = (1e-7, 10.0),
+    ) -> None:
         self.value = value
         self.band = band
         self.factor = factor
@@ -227,7 +232,10 @@ class RewardModel:
         self.encoder = FeatureEncoder(observation_space, action_space)
         torch.manual_seed(seed)
         self.net = EnsembleMLP(
-            cfg.ensemble_size, self.encoder.dim, tuple(cfg.hidden), cfg.leaky_relu_slope,
+            cfg.ensemble_size,
+            self.encoder.dim,
+            tuple(cfg.hidden),
+            cfg.leaky_relu_slope,
             cfg.dropout,
         )
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
@@ -309,8 +317,11 @@ class RewardModel:
         self.in_mean = feats.mean(0)
         self.in_std = feats.std(0).clamp_min(1e-3)
 
-    def fit(self, data: PreferenceData, epochs: int) -> FitResult:
-        """Fit every member on its own bootstrap resample of the training labels."""
+    def fit(self, data: PreferenceData, epochs: int, max_steps: int | None = None) -> FitResult:
+        """Fit every member on its own bootstrap resample of the training labels.
+
+        Runs ``epochs`` passes, or ``max_steps`` minibatch steps if that comes first.
+        """
         train_idx = np.flatnonzero(~data.is_val)
         val_idx = np.flatnonzero(data.is_val)
         if len(train_idx) == 0:  # too few labels to hold any out: train on all of them
@@ -319,15 +330,21 @@ class RewardModel:
             self._set_input_stats(data)
         n = len(train_idx)
         if self.cfg.bootstrap and self.k > 1:
-            member_sets = np.stack([self.rng.choice(train_idx, n, replace=True) for _ in range(self.k)])
+            member_sets = np.stack(
+                [self.rng.choice(train_idx, n, replace=True) for _ in range(self.k)]
+            )
         else:
             member_sets = np.stack([train_idx] * self.k)
         bs = min(self.cfg.batch_size, n)
         steps = 0
         self.net.train()
         for _ in range(epochs):
+            if max_steps is not None and steps >= max_steps:
+                break
             order = np.stack([self.rng.permutation(row) for row in member_sets])
             for start in range(0, n, bs):
+                if max_steps is not None and steps >= max_steps:
+                    break
                 batch = order[:, start : start + bs]
                 loss = self._loss(data, batch, per_member=True)
                 if self.l2.value > 0:

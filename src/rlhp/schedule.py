@@ -36,5 +36,7 @@ class LabelSchedule:
         n0 = self.initial
         if step <= 0:
             return n0
-        frac = math.log1p(min(step, self.total_steps) / self.c) / math.log1p(self.total_steps / self.c)
+        frac = math.log1p(min(step, self.total_steps) / self.c) / math.log1p(
+            self.total_steps / self.c
+        )
         return min(self.total_labels, n0 + math.floor((self.total_labels - n0) * frac + 1e-9))

@@ -15,7 +15,9 @@ class Selector(Protocol):
     name: str
     needs_ensemble: bool
 
-    def scores(self, p_left: np.ndarray | None, n_candidates: int, rng: np.random.Generator) -> np.ndarray:
+    def scores(
+        self, p_left: np.ndarray | None, n_candidates: int, rng: np.random.Generator
+    ) -> np.ndarray:
         """A score per candidate pair (higher is asked first); ``p_left`` is ``(k, M)``."""
         ...
 
@@ -60,7 +62,9 @@ class InfoGainSelector:
     needs_ensemble = True
 
     def scores(self, p_left, n_candidates, rng):
-        return _entropy(p_left.mean(0)) - _entropy(p_left).mean(0) + 1e-12 * rng.random(n_candidates)
+        return (
+            _entropy(p_left.mean(0)) - _entropy(p_left).mean(0) + 1e-12 * rng.random(n_candidates)
+        )
 
 
 SELECTORS: dict[str, type] = {

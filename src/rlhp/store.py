@@ -8,7 +8,6 @@ process a lock makes one connection safe to share between threads (the web serve
 
 from __future__ import annotations
 
-import io
 import json
 import sqlite3
 import threading
@@ -83,17 +82,25 @@ CREATE INDEX IF NOT EXISTS labels_query ON labels(query_id);
 
 
 def _pack(array: np.ndarray | None) -> bytes | None:
+    """``dtype;shape;`` then the raw bytes: a tenth of the cost of ``np.save`` to read back."""
     if array is None:
         return None
-    buf = io.BytesIO()
-    np.save(buf, np.ascontiguousarray(array), allow_pickle=False)
-    return buf.getvalue()
+    array = np.ascontiguousarray(array)
+    if array.dtype.hasobject:
+        raise TypeError("object arrays cannot be stored")
+    shape = ",".join(str(d) for d in array.shape)
+    return f"{array.dtype.str};{shape};".encode() + array.tobytes()
 
 
 def _unpack(blob: bytes | None) -> np.ndarray | None:
     if blob is None:
         return None
-    return np.load(io.BytesIO(blob), allow_pickle=False)
+    first = blob.index(b";")
+    second = blob.index(b";", first + 1)
+    dtype = np.dtype(blob[:first].decode())
+    dims = blob[first + 1 : second].decode()
+    shape = tuple(int(d) for d in dims.split(",")) if dims else ()
+    return np.frombuffer(blob, dtype=dtype, offset=second + 1).reshape(shape).copy()
 
 
 @dataclass(frozen=True)
@@ -143,6 +150,9 @@ class Store:
             raise RlhpError(f"{self.run_dir} is not an rlhp run directory (no {DB_NAME})")
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._lock = threading.RLock()
+        # Segments never change once stored, so this process may keep the ones it has read.
+        self._cache: dict[int, Segment] = {}
+        self._cache_limit = 20_000
         self._conn = sqlite3.connect(
             self.path, timeout=60.0, isolation_level=None, check_same_thread=False
         )
@@ -262,24 +272,29 @@ class Store:
 
     def recent_segments(self, limit: int) -> list[Segment]:
         """The ``limit`` most recent segments (the pool queries are drawn from), oldest first."""
-        rows = self._read("SELECT * FROM segments ORDER BY id DESC LIMIT ?", (int(limit),))
-        return [self._segment(r) for r in reversed(rows)]
+        rows = self._read("SELECT id FROM segments ORDER BY id DESC LIMIT ?", (int(limit),))
+        return self.get_segments([int(r["id"]) for r in reversed(rows)])
 
     def get_segments(self, ids: Sequence[int]) -> list[Segment]:
         """Segments by id, in the order asked; raises KeyError for an unknown id."""
         if not ids:
             return []
-        unique = sorted(set(int(i) for i in ids))
-        by_id: dict[int, Segment] = {}
-        for start in range(0, len(unique), 500):
-            chunk = unique[start : start + 500]
+        missing = sorted({int(i) for i in ids} - self._cache.keys())
+        for start in range(0, len(missing), 500):
+            chunk = missing[start : start + 500]
             marks = ",".join("?" * len(chunk))
             for row in self._read(f"SELECT * FROM segments WHERE id IN ({marks})", chunk):
-                by_id[int(row["id"])] = self._segment(row)
-        missing = [i for i in unique if i not in by_id]
-        if missing:
-            raise KeyError(f"unknown segment ids {missing[:5]}")
-        return [by_id[int(i)] for i in ids]
+                self._cache[int(row["id"])] = self._segment(row)
+        unknown = [i for i in missing if i not in self._cache]
+        if unknown:
+            raise KeyError(f"unknown segment ids {unknown[:5]}")
+        out = [self._cache[int(i)] for i in ids]
+        if len(self._cache) > self._cache_limit:
+            keep = {s.id for s in out}
+            for key in sorted(self._cache)[: len(self._cache) - self._cache_limit // 2]:
+                if key not in keep:
+                    del self._cache[key]
+        return out
 
     def count_segments(self) -> int:
         return int(self._read("SELECT COUNT(*) AS n FROM segments")[0]["n"])
@@ -432,7 +447,9 @@ class Store:
                 "INSERT INTO labels(query_id, judgement, labeller, created) VALUES (?, ?, ?, ?)",
                 (int(query_id), judgement, labeller, now),
             )
-            c.execute("DELETE FROM leases WHERE query_id=? AND labeller=?", (int(query_id), labeller))
+            c.execute(
+                "DELETE FROM leases WHERE query_id=? AND labeller=?", (int(query_id), labeller)
+            )
             n = c.execute(
                 "SELECT COUNT(*) AS n FROM labels WHERE query_id=?", (int(query_id),)
             ).fetchone()["n"]

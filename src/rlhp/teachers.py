@@ -124,9 +124,7 @@ class CallableTeacher:
         try:
             answer = self.fn(left, right)
         except Exception as exc:
-            raise TeacherError(
-                f"teacher {self.name} raised {type(exc).__name__}: {exc}"
-            ) from exc
+            raise TeacherError(f"teacher {self.name} raised {type(exc).__name__}: {exc}") from exc
         if answer is None:
             return "incomparable"
         if isinstance(answer, str):

@@ -179,7 +179,10 @@ class Run:
                 self.store, self.model, self.run_dir / "models", cfg.fit.val_fraction
             )
             self.queries = QueryMaker(
-                self.store, make_selector(cfg.selection), cfg.candidate_factor, cfg.pool_size,
+                self.store,
+                make_selector(cfg.selection),
+                cfg.candidate_factor,
+                cfg.pool_size,
                 np.random.default_rng([cfg.seed, 2]),
             )
         self.reward_env = LearnedRewardVecEnv(
@@ -201,7 +204,7 @@ class Run:
             if plan.resume:
                 # Killed before its first checkpoint: the policy starts again, labels are kept.
                 self._reset_curves()
-        self.round_every = max(self.preset.n_envs, cfg.steps // max(cfg.label_rounds, 1))
+        self.round_every = cfg.round_every or int(min(10_000, max(1_000, cfg.steps // 100)))
 
     # -- the loop -----------------------------------------------------------------------------
 
@@ -211,8 +214,13 @@ class Run:
         self._wall_base = self.state["wall_seconds"]
         self._started = started
         self.pbar = tqdm(
-            total=cfg.steps, initial=self.state["env_steps"], unit="step", disable=not cfg.progress,
-            desc=f"{cfg.env_id} {cfg.reward}", dynamic_ncols=True, mininterval=1.0,
+            total=cfg.steps,
+            initial=self.state["env_steps"],
+            unit="step",
+            disable=not cfg.progress,
+            desc=f"{cfg.env_id} {cfg.reward}",
+            dynamic_ncols=True,
+            mininterval=1.0,
         )
         self._start_server()
         try:
@@ -284,7 +292,12 @@ class Run:
         else:
             self._wait_for_people(due)
         if self.fitter.n_labels < self.store.count_labels():
-            info = self.fitter.fit_and_publish(epochs or self.cfg.fit.epochs_per_fit)
+            if epochs is None:  # a routine refit; the pre-training before RL runs in full
+                info = self.fitter.fit_and_publish(
+                    self.cfg.fit.epochs_per_fit, self.cfg.fit.max_steps_per_fit
+                )
+            else:
+                info = self.fitter.fit_and_publish(epochs)
             if info is not None:
                 self._log_scalars({f"reward/{k}": v for k, v in info.items()})
         self.store.prune_segments(keep_recent=self.cfg.pool_size)
@@ -299,8 +312,10 @@ class Run:
         """A human teacher answers through the web page; the policy waits only if it runs too
         far ahead of them (``max_label_lag``), and before RL until the first labels are in."""
         lag = self.cfg.max_label_lag
-        need = self.schedule.initial if not self.state["initial_done"] else (
-            due - lag if lag is not None else 0
+        need = (
+            self.schedule.initial
+            if not self.state["initial_done"]
+            else (due - lag if lag is not None else 0)
         )
         while self.store.count_labels() < need:
             self.pbar.set_postfix_str(f"waiting for labels {self.store.count_labels()}/{need}")
@@ -340,7 +355,8 @@ class Run:
             fh.write(json.dumps(row) + "\n")
         self._log_scalars({"eval/true_return": row["true_return_mean"]})
         self.pbar.set_postfix(
-            labels=row["labels_used"] if self.learned else None, true_return=self.last_eval,
+            labels=row["labels_used"] if self.learned else None,
+            true_return=self.last_eval,
             refresh=False,
         )
         return returns
@@ -363,7 +379,9 @@ class Run:
         cfg = self.cfg
         returns = self._evaluate(cfg.final_eval_episodes)
         random_returns = evaluate(
-            self.preset, random_policy(self.preset, cfg.seed), cfg.final_eval_episodes,
+            self.preset,
+            random_policy(self.preset, cfg.seed),
+            cfg.final_eval_episodes,
             cfg.seed + 100_000,
         )
         wall = self._wall()
@@ -394,7 +412,9 @@ class Run:
                     self.model.accuracy(data, np.flatnonzero(data.is_val))
                 )
             used = self.fitter.labelled_segment_ids()
-            held_out = [s for s in self.store.recent_segments(self.cfg.pool_size) if s.id not in used]
+            held_out = [
+                s for s in self.store.recent_segments(self.cfg.pool_size) if s.id not in used
+            ]
             summary["reward_true_correlation"] = _none_if_nan(
                 reward_true_correlation(self.model, held_out[-500:])
             )
