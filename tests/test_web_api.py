@@ -535,3 +535,25 @@ def test_fuzzing_the_openapi_description_finds_no_server_error(tmp_path: Path) -
     finally:
         server.stop()
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
+
+
+def test_rlhp_label_serves_a_run_and_prints_its_url(run_dir: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
+         "--token", TOKEN],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("labelling page: http://127.0.0.1:")
+        url = line.split(": ", 1)[1].strip()
+        assert url.endswith(f"/?token={TOKEN}")
+        port = int(url.split(":")[2].split("/")[0])
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+        conn.request("GET", "/api/status", headers={"X-Rlhp-Token": TOKEN})
+        response = conn.getresponse()
+        assert response.status == 200 and json.loads(response.read())["pending_queries"] == 3
+        conn.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)

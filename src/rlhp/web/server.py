@@ -36,7 +36,7 @@ from urllib.parse import parse_qs, quote, urlsplit
 
 from rlhp.errors import RlhpError
 from rlhp.store import JUDGEMENTS, LabelRejected, Query, Store
-from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_POLICY, Clip, ClipRenderer
+from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
 
 log = logging.getLogger(__name__)
 
@@ -246,8 +246,8 @@ class LabelServer:
         """The clips of a query's two segments, rendering them now if they are not ready."""
         self._refresh_env_id()
         left, right = self.store.get_segments([query.left_id, query.right_id])
-        left_job = self.renderer.submit(left, priority=0)
-        right_job = self.renderer.submit(right, priority=0)
+        left_job = self.renderer.submit(left, PRIORITY_NOW)
+        right_job = self.renderer.submit(right, PRIORITY_NOW)
         return left_job.result(timeout=300), right_job.result(timeout=300)
 
     def _render_ahead_loop(self) -> None:
