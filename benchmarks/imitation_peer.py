@@ -58,7 +58,14 @@ from typing import Any
 # tasks pay it on every step, which makes a fixed-horizon pendulum's true return constant. The
 # worker takes it back on the steps where the task reports its termination (the v5 reward).
 V4_HEALTHY_REWARD_ON_TERMINATION = {"InvertedPendulum-v5": 1.0, "InvertedDoublePendulum-v5": 10.0}
-IMITATION_REQUIREMENTS = ["torch==2.13.0", "imitation==1.0.1", "gymnasium[mujoco]~=0.29.1"]
+# mujoco is pinned because the newest MuJoCo (4.0.1, what pip picks unpinned) rejects the -v4 XML
+# files of gymnasium 0.29 (Swimmer's `<option collision=...>`); gymnasium 0.29 sets no upper bound.
+IMITATION_REQUIREMENTS = [
+    "torch==2.13.0",
+    "imitation==1.0.1",
+    "gymnasium[mujoco]~=0.29.1",
+    "mujoco==2.3.7",
+]
 DEFAULT_VENV = Path(__file__).resolve().parent.parent / ".venv-imitation"
 EVAL_HEADER = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]
 

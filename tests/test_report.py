@@ -83,6 +83,13 @@ def test_no_baseline_means_no_score(tmp_path: Path) -> None:
     assert "| — |" in (tmp_path / "r" / "scores.md").read_text()
 
 
+def test_baseline_below_random_gives_no_score(tmp_path: Path) -> None:
+    write_run(tmp_path, "t0", [(0, 10.0), (100, 5.0)], reward="true", labels_budget=0)
+    write_run(tmp_path, "f0", [(0, 10.0), (100, 60.0)])
+    rows = make_report([tmp_path], tmp_path / "r").rows
+    assert all(r["normalised_score_mean"] != r["normalised_score_mean"] for r in rows)
+
+
 def test_variant_names_from_summaries() -> None:
     assert variant_of({"reward": "true"}) == "true"
     assert variant_of({"reward": "learned", "ablation": "no-ensemble"}) == "no-ensemble"

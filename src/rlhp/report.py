@@ -196,7 +196,8 @@ def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
         returns = [_num(r.summary.get("true_return")) for r in g.runs]
         lo, hi = random_return[g.task], true_return.get(g.task, math.nan)
         span = hi - lo
-        scores = [(x - lo) / span if span and math.isfinite(span) else math.nan for x in returns]
+        # A baseline that did not beat the random policy gives the scale nothing to stand on.
+        scores = [(x - lo) / span if span > 0 else math.nan for x in returns]
         wall = [_num(r.summary.get("wall_seconds")) / 60 for r in g.runs]
         rows.append(
             {
@@ -266,7 +267,7 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
     note = (
         "\nNormalised score: (R − R_random) / (R_true − R_random) of the final true return, "
         "R_true the mean of the true-reward runs of the same task and steps; mean ± std over "
-        "seeds.\n"
+        "seeds; — where there is no baseline or it did not beat the random policy.\n"
     )
     return head + "\n".join(lines) + "\n" + note
 
