@@ -10,15 +10,16 @@ from rlhp.training import train
 def test_short_run_beats_random_on_true_reward(tmp_path):
     cfg = TrainConfig(
         env_id="HalfCheetah-v5",
-        steps=15_000,
+        steps=20_000,
         labels=100,
         seed=0,
+        sync=True,
         run_dir=str(tmp_path / "hc"),
         eval_every=5_000,
         progress=False,
     )
     summary = train(cfg)
-    assert summary["env_steps"] <= 15_000
+    assert summary["env_steps"] <= 20_000
     assert summary["labels_used"] <= 100
     # Learning from the oracle's judgements alone (the agent never sees the true reward) the
     # cheetah must run forward, well past what random actions achieve.

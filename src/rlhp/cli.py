@@ -50,7 +50,17 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--eval-every", type=_positive_int, default=None, help="env steps between evaluations"
     )
-    p.add_argument("--sync", action="store_true", help="one deterministic process")
+    p.add_argument(
+        "--sync",
+        action="store_true",
+        help="run policy, queries and fitting in one deterministic process (default: 3 processes)",
+    )
+    p.add_argument(
+        "--max-label-lag",
+        type=int,
+        default=None,
+        help="pause the policy when the teacher is this many labels behind the schedule",
+    )
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     p.add_argument("--host", default="127.0.0.1", help="labelling server address (--teacher human)")
     p.add_argument("--port", type=int, default=0, help="labelling server port (0: any free)")
@@ -75,6 +85,10 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         segment_steps=args.segment_steps,
         progress=not args.no_progress,
     )
+    if args.max_label_lag is not None:
+        if args.max_label_lag < 0:
+            raise RlhpError(f"--max-label-lag must be non-negative, got {args.max_label_lag}")
+        cfg.max_label_lag = args.max_label_lag
     if args.eval_every is not None:
         cfg.eval_every = args.eval_every
     cfg.validate()

@@ -68,7 +68,7 @@ class TrainConfig:
     selection: str = "disagreement"
     reward: str = "learned"
     ablation: str | None = None
-    sync: bool = True
+    sync: bool = False
     n_envs: int | None = None
     segment_steps: int | None = None
     # Paper A.1: 25% of the labels come from the random initial policy.

@@ -1,8 +1,9 @@
-"""A training run: the policy, the queries and the reward fitting, interleaved in one process.
+"""A training run: the policy, the queries and the reward fitting (paper §2.2).
 
-The three activities of the paper (§2.2) meet only through the store, exactly as in the
-asynchronous mode (:mod:`rlhp.workers`); here they take turns, which makes a run deterministic for
-a seed. Everything a run needs to continue lives in its run directory:
+The three activities meet only through the store. By default they run side by side as separate
+processes (the policy here, the labeller and the fitter in :mod:`rlhp.workers`); with
+``sync=True`` they take turns in this process, which makes a run deterministic for a seed.
+Everything a run needs to continue lives in its run directory:
 
 ``rlhp.sqlite`` (segments, queries, labels, model versions), ``config.json``, ``models/``
 (reward-model versions), ``checkpoints/`` (policy, normaliser, reward model, schedule and RNG
@@ -43,6 +44,13 @@ from rlhp.segments import Segment
 from rlhp.selection import make_selector
 from rlhp.store import DB_NAME, Store
 from rlhp.teachers import Teacher, make_teacher
+from rlhp.workers import ModelFollower, Workers
+
+# In the asynchronous mode the policy hands over its segments, reports its step count, picks up
+# new reward versions and checks on the workers every this many env steps.
+SYNC_EVERY = 500
+# After the last step, how long to wait for a synthetic teacher's last labels and their fit.
+FINAL_WAIT_SECONDS = 120.0
 
 EVAL_FIELDS = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]
 
@@ -138,6 +146,8 @@ class Run:
         self.preset = plan.preset
         self.run_dir = plan.run_dir
         self.learned = cfg.reward == "learned"
+        self.async_mode = self.learned and not cfg.sync
+        self.workers: Workers | None = None
         self.host, self.port = host, port
         torch.set_num_threads(int(os.environ.get("RLHP_TORCH_THREADS", "1")))
         torch.manual_seed(cfg.seed)
@@ -178,6 +188,7 @@ class Run:
             self.fitter = RewardFitter(
                 self.store, self.model, self.run_dir / "models", cfg.fit.val_fraction
             )
+            self.follower = ModelFollower(self.store, self.model, self.run_dir / "models")
             self.queries = QueryMaker(
                 self.store,
                 make_selector(cfg.selection),
@@ -224,6 +235,9 @@ class Run:
         )
         self._start_server()
         try:
+            if self.async_mode:
+                self.workers = Workers(self.run_dir, cfg, self.preset)
+                self.workers.start()
             if self.learned and not self.state["initial_done"]:
                 self._initial_labels()
             remaining = cfg.steps - self.state["env_steps"]
@@ -234,13 +248,17 @@ class Run:
                     reset_num_timesteps=self.agent.num_timesteps == 0,
                     tb_log_name="rlhp",
                 )
-            if self.learned:
+            if self.async_mode:
+                self._final_handover()
+            elif self.learned:
                 self._round(final=True)
             return self._finish()
         except KeyboardInterrupt:
             self._checkpoint()
             raise
         finally:
+            if self.workers is not None:
+                self.workers.stop()
             self.pbar.close()
             self._stop_server()
             self.store.close()
@@ -249,7 +267,10 @@ class Run:
         steps = self.reward_env.env_steps
         self.state["env_steps"] = steps
         self.pbar.n = steps
-        if self.learned and steps >= self.state["next_round"]:
+        if self.async_mode:
+            if steps % SYNC_EVERY < self.preset.n_envs:
+                self._handover()
+        elif self.learned and steps >= self.state["next_round"]:
             self._round()
         final_step = steps + self.preset.n_envs > self.cfg.steps
         if steps >= self.state["next_eval"] and not final_step:  # the final one comes after
@@ -274,16 +295,25 @@ class Run:
             obs, _, _, _ = self.reward_env.step(act(obs))
         self.state["env_steps"] = self.reward_env.env_steps
         self.pbar.n = self.reward_env.env_steps
-        self._round(epochs=self.cfg.fit.pretrain_epochs)
+        if self.async_mode:
+            self._handover()
+            self.store.set_meta("pool_ready", True)
+            # RL starts once the fitter has pre-trained on the first labels.
+            while not self.follower.refresh():
+                self.workers.check()
+                self.pbar.set_postfix_str(
+                    f"pre-training on {self.store.count_labels()}/{self.schedule.initial} labels"
+                )
+                time.sleep(0.2)
+        else:
+            self._round(epochs=self.cfg.fit.pretrain_epochs)
         self.state["initial_done"] = True
         self.state["next_round"] = self.reward_env.env_steps + self.round_every
 
     def _round(self, epochs: int | None = None, final: bool = False) -> None:
         """Ask for the labels the schedule wants by now, then refit the reward model."""
         steps = self.reward_env.env_steps
-        if self._segments:
-            self.store.add_segments(self._segments)
-            self._segments.clear()
+        self._flush_segments()
         due = self.cfg.labels if final else self.schedule.due(steps)
         asked = self.store.count_queries()
         self.queries.make_queries(due - asked, self.model, steps)
@@ -307,6 +337,51 @@ class Run:
         self.pbar.set_postfix(
             labels=self.store.count_labels(), true_return=self.last_eval, refresh=False
         )
+
+    def _flush_segments(self) -> None:
+        if self._segments:
+            self.store.add_segments(self._segments)
+            self._segments.clear()
+
+    def _handover(self) -> None:
+        """Asynchronous mode: publish segments and progress, take the newest reward version."""
+        self._flush_segments()
+        steps = self.reward_env.env_steps
+        self.store.set_meta("env_steps", steps)
+        self.follower.refresh()
+        self.workers.check()
+        lag = self.cfg.max_label_lag
+        if lag is not None and self.state["initial_done"]:
+            due = self.schedule.due(steps)
+            while self.store.count_labels() < due - lag:
+                # The teacher is behind: hold the policy until it catches up.
+                self.workers.check()
+                self.pbar.set_postfix_str(
+                    f"waiting for labels {self.store.count_labels()}/{due - lag}"
+                )
+                time.sleep(0.5)
+        self.pbar.set_postfix(
+            labels=self.store.count_labels(),
+            reward_v=self.follower.version,
+            true_return=self.last_eval,
+            refresh=False,
+        )
+
+    def _final_handover(self) -> None:
+        """Let a synthetic teacher give the rest of the budget and the fitter fit it."""
+        self._handover()
+        self.store.set_meta("policy_done", True)
+        if self.cfg.teacher == "human":
+            return
+        deadline = time.time() + FINAL_WAIT_SECONDS
+        while time.time() < deadline:
+            self.workers.check()
+            latest = self.store.latest_model()
+            n = self.store.count_labels()
+            if n >= self.cfg.labels and latest is not None and latest["n_labels"] >= n:
+                break
+            time.sleep(0.2)
+        self.follower.refresh()
 
     def _wait_for_people(self, due: int) -> None:
         """A human teacher answers through the web page; the policy waits only if it runs too
@@ -386,6 +461,7 @@ class Run:
         )
         wall = self._wall()
         summary: dict[str, Any] = {
+            "mode": "sync" if self.cfg.sync or not self.learned else "async",
             "env": cfg.env_id,
             "algo": cfg.algo,
             "reward": cfg.reward,
