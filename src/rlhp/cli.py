@@ -51,6 +51,12 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         "--eval-every", type=_positive_int, default=None, help="env steps between evaluations"
     )
     p.add_argument(
+        "--checkpoint-every",
+        type=_positive_int,
+        default=None,
+        help="env steps between checkpoints",
+    )
+    p.add_argument(
         "--sync",
         action="store_true",
         help="run policy, queries and fitting in one deterministic process (default: 3 processes)",
@@ -89,6 +95,8 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         if args.max_label_lag < 0:
             raise RlhpError(f"--max-label-lag must be non-negative, got {args.max_label_lag}")
         cfg.max_label_lag = args.max_label_lag
+    if args.checkpoint_every is not None:
+        cfg.checkpoint_every = args.checkpoint_every
     if args.eval_every is not None:
         cfg.eval_every = args.eval_every
     cfg.validate()

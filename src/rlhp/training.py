@@ -578,7 +578,7 @@ class Run:
 
         self.server = LabelServer(self.run_dir, host=self.host, port=self.port)
         self.server.start()
-        tqdm.write(f"label clips at {self.server.url}")
+        tqdm.write(f"labelling page: {self.server.url}")
 
     def _stop_server(self) -> None:
         if self.server is not None:

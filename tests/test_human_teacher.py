@@ -1,0 +1,84 @@
+"""`rlhp train --teacher human`: the run serves the page and learns from answers given over HTTP."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import threading
+import urllib.error
+import urllib.request
+from urllib.parse import urlsplit
+
+from rlhp.store import Store
+
+
+def _request(url: str, token: str, body: dict | None = None) -> tuple[int, dict | None]:
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, method="GET" if body is None else "POST")
+    req.add_header("X-Rlhp-Token", token)
+    if body is not None:
+        req.add_header("Content-Type", "application/json")
+    with urllib.request.urlopen(req, timeout=60) as resp:
+        raw = resp.read()
+        return resp.status, (json.loads(raw) if raw else None)
+
+
+def test_a_person_on_the_page_teaches_the_run(tmp_path):
+    run_dir = tmp_path / "run"
+    labels = 12
+    proc = subprocess.Popen(
+        [
+            sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "4000",
+            "--labels", str(labels), "--teacher", "human", "--run-dir", str(run_dir),
+            "--no-progress", "--eval-every", "2000",
+        ],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    url = None
+    for line in proc.stdout:
+        match = re.search(r"labelling page: (\S+)", line)
+        if match:
+            url = match.group(1)
+            break
+    assert url is not None, proc.stderr.read()
+    parts = urlsplit(url)
+    assert parts.hostname == "127.0.0.1"
+    base, token = f"{parts.scheme}://{parts.netloc}", parts.query.split("token=")[1]
+
+    answered: list[int] = []
+
+    def person() -> None:
+        # Answers like the oracle would, reading the true returns from the store.
+        store = Store(run_dir, create=False)
+        while proc.poll() is None and len(answered) < labels:
+            try:
+                status, query = _request(f"{base}/api/next?labeller=tester", token)
+            except (urllib.error.URLError, ConnectionError):
+                break
+            if status == 204:
+                threading.Event().wait(0.2)
+                continue
+            q = store.get_query(query["query_id"])
+            left, right = store.get_segments([q.left_id, q.right_id])
+            judgement = "left" if left.true_return > right.true_return else "right"
+            body = {"query_id": q.id, "judgement": judgement, "labeller": "tester"}
+            status, _ = _request(f"{base}/api/label", token, body)
+            assert status == 200
+            answered.append(q.id)
+        store.close()
+
+    worker = threading.Thread(target=person, daemon=True)
+    worker.start()
+    out, err = proc.communicate(timeout=600)
+    worker.join(10)
+    assert proc.returncode == 0, err[-2000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    with Store(run_dir, create=False) as store:
+        people = {lab.labeller for lab in store.labels()}
+        assert people == {"tester"}
+        # Every answer given over HTTP is in the store, and the reward model was fitted on them.
+        assert store.count_labels() == len(set(answered)) >= labels // 4
+        assert store.latest_model() is not None
+    assert summary["teacher"] == "human" and summary["env_steps"] <= 4000
