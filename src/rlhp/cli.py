@@ -100,7 +100,7 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
     if args.eval_every is not None:
         cfg.eval_every = args.eval_every
     cfg.validate()
-    return cfg.apply_ablation()
+    return cfg
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ ABLATIONS = (
 # The embedded default job of `rlhp train` with no options: a paper MuJoCo task that learns
 # visibly within 10 minutes on 2 CPU cores.
 DEFAULT_ENV = "HalfCheetah-v5"
-DEFAULT_STEPS = 300_000
+DEFAULT_STEPS = 200_000
 DEFAULT_LABELS = 700
 
 

@@ -44,6 +44,17 @@ class FeatureEncoder:
             raise TypeError(f"unsupported action space for the reward model: {action_space}")
         self.dim = self.obs_dim + self.act_dim
 
+    def numpy(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The same features as :meth:`__call__`, as a NumPy array (the per-step fast path)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        lead = obs.shape[: obs.ndim - len(self.obs_shape)]
+        o = obs.reshape(*lead, self.obs_dim)
+        if self.n_actions is not None:
+            a = np.eye(self.n_actions, dtype=np.float32)[np.asarray(actions, dtype=np.int64)]
+        else:
+            a = np.asarray(actions, dtype=np.float32)
+        return np.concatenate([o, a.reshape(*lead, self.act_dim)], axis=-1)
+
     def __call__(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
         """``obs (..., *obs_shape)``, ``actions (..., *act_shape)`` → ``(..., dim)`` float32."""
         obs = np.asarray(obs, dtype=np.float32)
@@ -248,6 +259,7 @@ class RewardModel:
         self.out_mean = torch.zeros(k)
         self.out_std = torch.ones(k)
         self.fits = 0
+        self._frozen: tuple | None = None
 
     @property
     def k(self) -> int:
@@ -258,13 +270,42 @@ class RewardModel:
     def _raw(self, features: torch.Tensor) -> torch.Tensor:
         return self.net((features - self.in_mean) / self.in_std)
 
-    @torch.no_grad()
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Normalised ensemble-mean r̂ for a batch ``(B, ...)`` → ``(B,)`` float32."""
-        self.net.eval()
-        raw = self._raw(self.encoder(obs, actions))  # (k, B)
-        norm = (raw - self.out_mean[:, None]) / self.out_std[:, None] * self.reward_std
-        return norm.mean(0).numpy().astype(np.float32)
+        """Normalised ensemble-mean r̂ for a batch ``(B, ...)`` → ``(B,)`` float32.
+
+        This runs on every env step, so it uses a NumPy copy of the weights: for the few rows
+        of one VecEnv step, NumPy's matmul costs a fraction of a torch call's overhead.
+        """
+        if self._frozen is None:
+            self._freeze()
+        layers, in_mean, in_std, out_mean, out_std = self._frozen
+        x = (self.encoder.numpy(obs, actions) - in_mean) / in_std  # (B, d)
+        x = np.broadcast_to(x, (self.k, *x.shape))
+        last = len(layers) - 1
+        for i, (w, b) in enumerate(layers):
+            x = x @ w + b
+            if i < last:
+                x = np.where(x > 0, x, self.cfg.leaky_relu_slope * x)
+        raw = x[..., 0]  # (k, B); dropout is off at prediction time
+        norm = (raw - out_mean[:, None]) / out_std[:, None] * self.reward_std
+        return norm.mean(0).astype(np.float32)
+
+    def _freeze(self) -> None:
+        layers = [
+            (w.detach().numpy().copy(), b.detach().numpy().copy())
+            for w, b in zip(self.net.weights, self.net.biases, strict=True)
+        ]
+        self._frozen = (
+            layers,
+            self.in_mean.numpy().copy(),
+            self.in_std.numpy().copy(),
+            self.out_mean.numpy().copy(),
+            self.out_std.numpy().copy(),
+        )
+
+    def _changed(self) -> None:
+        """Weights or normalisation changed: the NumPy copy used by :meth:`predict` is stale."""
+        self._frozen = None
 
     def __call__(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return self.predict(obs, actions)
@@ -354,6 +395,7 @@ class RewardModel:
                 self.optimizer.step()
                 steps += 1
         self.fits += 1
+        self._changed()
         train_loss, val_loss = self._eval_loss(data, train_idx), self._eval_loss(data, val_idx)
         if self.cfg.adaptive_l2 and len(val_idx):
             self.l2.update(train_loss, val_loss)
@@ -395,6 +437,7 @@ class RewardModel:
         raw = self._raw(self.encoder(obs, actions))  # (k, B)
         self.out_mean = raw.mean(1)
         self.out_std = raw.std(1).clamp_min(1e-6)
+        self._changed()
 
     # -- persistence --------------------------------------------------------------------------
 
@@ -421,6 +464,7 @@ class RewardModel:
         self.out_mean, self.out_std = state["out_mean"], state["out_std"]
         self.fits = state["fits"]
         self.rng.bit_generator.state = state["rng"]
+        self._changed()
 
     def save(self, path: str | Path) -> None:
         """Write atomically: a reader never sees a half-written file."""

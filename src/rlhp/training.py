@@ -78,6 +78,7 @@ class Plan:
 def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
     """Validate a run; raises :class:`RlhpError` before anything is written."""
     cfg.validate()
+    cfg.apply_ablation()  # idempotent: a resumed run's saved config already has it applied
     run_dir = Path(cfg.run_dir)
     if run_dir.exists() and not run_dir.is_dir():
         raise RlhpError(f"--run-dir {run_dir} exists and is not a directory")
@@ -168,6 +169,7 @@ class Run:
             "next_eval": cfg.eval_every,
             "next_checkpoint": cfg.checkpoint_every,
             "wall_seconds": 0.0,
+            "eval_seconds": 0.0,
             "evals": 0,
         }
         self._segments: list[Segment] = []
@@ -409,7 +411,9 @@ class Run:
 
     def _evaluate(self, episodes: int) -> np.ndarray:
         seed = self.cfg.seed + 100_000 + 1000 * self.state["evals"]
+        started = time.time()
         returns = evaluate(self.preset, self._policy(), episodes, seed)
+        self.state["eval_seconds"] += time.time() - started
         self.state["evals"] += 1
         self.last_eval = round(float(returns.mean()), 1)
         row = {
@@ -453,12 +457,14 @@ class Run:
     def _finish(self) -> dict[str, Any]:
         cfg = self.cfg
         returns = self._evaluate(cfg.final_eval_episodes)
+        started = time.time()
         random_returns = evaluate(
             self.preset,
             random_policy(self.preset, cfg.seed),
             cfg.final_eval_episodes,
             cfg.seed + 100_000,
         )
+        self.state["eval_seconds"] += time.time() - started
         wall = self._wall()
         summary: dict[str, Any] = {
             "mode": "sync" if self.cfg.sync or not self.learned else "async",
@@ -477,7 +483,11 @@ class Run:
             "true_return_std": float(returns.std()),
             "random_return": float(random_returns.mean()),
             "wall_seconds": round(wall, 2),
-            "env_steps_per_second": round(self.reward_env.env_steps / max(wall, 1e-9), 1),
+            "eval_seconds": round(self.state["eval_seconds"], 2),
+            # Training throughput: the time spent evaluating the policy is not counted.
+            "env_steps_per_second": round(
+                self.reward_env.env_steps / max(wall - self.state["eval_seconds"], 1e-9), 1
+            ),
             "reward_val_accuracy": None,
             "reward_true_correlation": None,
         }

@@ -43,6 +43,8 @@ from rlhp.teachers import make_teacher
 POLL_SECONDS = 0.2
 # Refresh the normalisation of r̂ on recent behaviour at least this often, even without labels.
 REFRESH_SECONDS = 20.0
+# New labels are fitted at most this often, leaving most of a core to the policy.
+MIN_FIT_INTERVAL = 2.0
 MAX_RESTARTS = 3
 
 
@@ -95,7 +97,10 @@ def _labeller(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable
             steps = int(store.get_meta("env_steps", 0))
             due = cfg.labels if store.get_meta("policy_done", False) else schedule.due(steps)
             missing = due - store.count_queries()
-            if missing > 0:
+            # Ask in small batches rather than one query per wake-up: each selection scores the
+            # whole recent pool with the ensemble.
+            batch = 1 if store.get_meta("policy_done", False) else max(1, cfg.labels // 100)
+            if missing >= batch:
                 follower.refresh()
                 maker.make_queries(missing, follower.model if follower.version else None, steps)
                 store.prune_segments(keep_recent=cfg.pool_size)
@@ -122,7 +127,9 @@ def _fitter(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[
             if store.get_meta("pool_ready", False) and n >= schedule.initial:
                 fitter.fit_and_publish(cfg.fit.pretrain_epochs)
                 last_publish = time.time()
-        elif n > fitter.n_labels or time.time() - last_publish > REFRESH_SECONDS:
+        elif (n > fitter.n_labels and time.time() - last_publish > MIN_FIT_INTERVAL) or (
+            time.time() - last_publish > REFRESH_SECONDS
+        ):
             fitter.fit_and_publish(cfg.fit.epochs_per_fit, cfg.fit.max_steps_per_fit)
             last_publish = time.time()
         time.sleep(POLL_SECONDS)

@@ -1,0 +1,153 @@
+"""Pipeline speed: learned-reward runs against the same agent on the true reward, in one go.
+
+Runs, one after the other on the same machine and seed:
+
+1. ``true``  — the agent on the true reward (no reward model, no queries);
+2. ``async`` — the full method, three processes (3-member ensemble, disagreement selection and
+   reward fitting running beside the policy);
+3. ``sync``  — the full method in one process (unless ``--no-sync``).
+
+While each run goes, the resident memory of the run's processes (main and workers) is sampled.
+Prints and writes to ``--out/throughput.json``:
+
+* the throughput ratio ``async env steps/s ÷ true env steps/s`` (goal ≥ 0.9 on HalfCheetah-v5);
+* the wall-clock time at which ``async`` and ``sync`` first reach ``--target`` true return;
+* memory at the first and last tenth of each run (flat means no growth from segments).
+
+    python benchmarks/throughput.py --env HalfCheetah-v5 --steps 200000 --labels 700 --target 1500
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+
+
+def rss_mb(proc: psutil.Process) -> float:
+    total = 0
+    try:
+        for p in [proc, *proc.children(recursive=True)]:
+            try:
+                total += p.memory_info().rss
+            except psutil.NoSuchProcess:
+                pass
+    except psutil.NoSuchProcess:
+        return 0.0
+    return total / 2**20
+
+
+def run(kind: str, args: list[str], run_dir: Path) -> dict:
+    cmd = [
+        sys.executable,
+        "-m",
+        "rlhp.cli",
+        "train",
+        *args,
+        "--run-dir",
+        str(run_dir),
+        "--no-progress",
+    ]
+    if kind == "true":
+        cmd += ["--reward", "true"]
+    elif kind == "sync":
+        cmd += ["--sync"]
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    samples: list[tuple[float, float]] = []
+    started = time.time()
+    with open(run_dir.with_suffix(".log"), "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        ps = psutil.Process(proc.pid)
+        while proc.poll() is None:
+            samples.append((time.time() - started, rss_mb(ps)))
+            time.sleep(1.0)
+    if proc.returncode != 0:
+        raise SystemExit(f"{kind} run failed; see {run_dir.with_suffix('.log')}")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    with open(run_dir / "evaluations.csv", newline="") as fh:
+        curve = [
+            (float(r["wall_seconds"]), float(r["true_return_mean"])) for r in csv.DictReader(fh)
+        ]
+    tenth = max(1, len(samples) // 10)
+    return {
+        "summary": summary,
+        "curve": curve,
+        "rss_first_tenth_mb": max(m for _, m in samples[:tenth]) if samples else None,
+        "rss_last_tenth_mb": max(m for _, m in samples[-tenth:]) if samples else None,
+        "rss_peak_mb": max(m for _, m in samples) if samples else None,
+    }
+
+
+def time_to(curve: list[tuple[float, float]], target: float) -> float | None:
+    return next((wall for wall, ret in curve if ret >= target), None)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="HalfCheetah-v5")
+    p.add_argument("--steps", type=int, default=200_000)
+    p.add_argument("--labels", type=int, default=700)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--target", type=float, default=1500.0, help="true return to time")
+    p.add_argument("--eval-every", type=int, default=10_000)
+    p.add_argument("--no-sync", action="store_true", help="skip the --sync run")
+    p.add_argument("--out", default="runs/throughput")
+    a = p.parse_args()
+
+    out = Path(a.out) / a.env
+    common = [
+        "--env", a.env, "--steps", str(a.steps), "--labels", str(a.labels),
+        "--seed", str(a.seed), "--eval-every", str(a.eval_every),
+    ]  # fmt: skip
+    kinds = ["true", "async"] + ([] if a.no_sync else ["sync"])
+    results = {}
+    for kind in kinds:
+        run_dir = out / f"{kind}-s{a.seed}"
+        if run_dir.exists():
+            raise SystemExit(f"{run_dir} exists; choose another --out")
+        results[kind] = run(kind, common, run_dir)
+        s = results[kind]["summary"]
+        print(
+            f"{kind}: {s['env_steps_per_second']} env steps/s, true return {s['true_return']:.1f}"
+        )
+
+    true_sps = results["true"]["summary"]["env_steps_per_second"]
+    report = {
+        "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "date": time.strftime("%Y-%m-%d"),
+        "throughput_ratio_async_over_true": results["async"]["summary"]["env_steps_per_second"]
+        / true_sps,
+        "target_return": a.target,
+        "runs": {
+            kind: {
+                "env_steps_per_second": r["summary"]["env_steps_per_second"],
+                "wall_seconds": r["summary"]["wall_seconds"],
+                "true_return": r["summary"]["true_return"],
+                "seconds_to_target": time_to(r["curve"], a.target),
+                "rss_first_tenth_mb": r["rss_first_tenth_mb"],
+                "rss_last_tenth_mb": r["rss_last_tenth_mb"],
+                "rss_peak_mb": r["rss_peak_mb"],
+            }
+            for kind, r in results.items()
+        },
+    }
+    if "sync" in results:
+        report["throughput_ratio_sync_over_true"] = (
+            results["sync"]["summary"]["env_steps_per_second"] / true_sps
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "throughput.json").write_text(json.dumps(report, indent=2))
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()

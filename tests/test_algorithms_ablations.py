@@ -1,0 +1,63 @@
+"""Every algorithm and every ablation is a working switch of the same system."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rlhp.config import ABLATIONS, TrainConfig
+from rlhp.store import Store
+from rlhp.training import train
+
+STEPS, LABELS = 1_500, 16
+
+
+def tiny(tmp_path, **kw) -> TrainConfig:
+    cfg = TrainConfig(
+        env_id="Pendulum-v1", steps=STEPS, labels=LABELS, sync=True, progress=False,
+        eval_every=10**9, final_eval_episodes=2, run_dir=str(tmp_path / "run"), **kw,
+    )  # fmt: skip
+    return cfg
+
+
+@pytest.mark.parametrize("algo", ["a2c", "trpo", "sac"])
+def test_each_algorithm_trains_on_the_learned_reward(tmp_path, algo):
+    summary = train(tiny(tmp_path, algo=algo))
+    assert summary["algo"] == algo
+    assert 0 < summary["env_steps"] <= STEPS
+    assert summary["labels_used"] == LABELS
+    policy = next((tmp_path / "run" / "checkpoints").glob("step-*/policy.zip"))
+    assert policy.stat().st_size > 0
+
+
+@pytest.mark.parametrize("ablation", ABLATIONS)
+def test_each_ablation_changes_what_it_says(tmp_path, ablation):
+    summary = train(tiny(tmp_path, ablation=ablation))
+    assert summary["ablation"] == ablation and summary["labels_used"] == LABELS
+    run = tmp_path / "run"
+    store = Store(run, create=False)
+    queries = [store.get_query(i) for i in range(1, store.count_queries() + 1)]
+    segments = store.get_segments([q.left_id for q in queries])
+    saved = json.loads((run / "config.json").read_text())
+    state = torch.load(next(run.glob("models/reward-v*.pt")), weights_only=False)
+    members = state["net"]["weights.0"].shape[0]
+    if ablation in ("random-queries", "no-ensemble"):
+        assert {q.selector for q in queries} == {"random"}
+    else:
+        assert "disagreement" in {q.selector for q in queries}
+    assert members == (1 if ablation == "no-ensemble" else 3)
+    if ablation == "no-online-queries":
+        # Every query was asked before RL started, from the random policy's segments.
+        assert len({q.env_step for q in queries}) == 1
+    if ablation == "segment-length-1":
+        assert {len(s) for s in segments} == {1}
+    else:
+        assert {len(s) for s in segments} == {30}
+    if ablation == "no-regularization":
+        assert saved["fit"]["l2_init"] == 0.0 and saved["fit"]["dropout"] == 0.5
+    if ablation == "target":
+        assert saved["fit"]["loss"] == "target"
+    assert np.isfinite(summary["true_return"])
