@@ -20,6 +20,7 @@ Prints and writes to ``--out/throughput.json``:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -36,10 +37,8 @@ def rss_mb(proc: psutil.Process) -> float:
     total = 0
     try:
         for p in [proc, *proc.children(recursive=True)]:
-            try:
+            with contextlib.suppress(psutil.NoSuchProcess):
                 total += p.memory_info().rss
-            except psutil.NoSuchProcess:
-                pass
     except psutil.NoSuchProcess:
         return 0.0
     return total / 2**20
