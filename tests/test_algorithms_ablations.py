@@ -44,7 +44,8 @@ def test_each_ablation_changes_what_it_says(tmp_path, ablation):
     saved = json.loads((run / "config.json").read_text())
     state = torch.load(next(run.glob("models/reward-v*.pt")), weights_only=False)
     members = state["net"]["weights.0"].shape[0]
-    if ablation in ("random-queries", "no-ensemble"):
+    if ablation in ("random-queries", "no-ensemble", "no-online-queries"):
+        # (With no online queries every pair is asked before there is an ensemble to ask.)
         assert {q.selector for q in queries} == {"random"}
     else:
         assert "disagreement" in {q.selector for q in queries}

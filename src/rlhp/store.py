@@ -152,7 +152,7 @@ class Store:
         self._lock = threading.RLock()
         # Segments never change once stored, so this process may keep the ones it has read.
         self._cache: dict[int, Segment] = {}
-        self._cache_limit = 20_000
+        self._cache_limit = 4_096
         self._conn = sqlite3.connect(
             self.path, timeout=60.0, isolation_level=None, check_same_thread=False
         )

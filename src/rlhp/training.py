@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import time
@@ -290,6 +291,9 @@ class Run:
         seg = self.preset.segment_steps
         n = self.preset.n_envs
         steps = min(max(2 * n0 * seg, 4 * seg * n), self.cfg.steps // 10)
+        # Enough segments that n0 distinct pairs exist: S (S − 1) / 2 ≥ n0.
+        segments = math.ceil((1 + math.sqrt(1 + 8 * n0)) / 2) + 1
+        steps = max(steps, min(math.ceil(segments / n) * seg * n, self.cfg.steps // 2))
         steps = max(n, steps - steps % n)
         act = random_policy(self.preset, self.cfg.seed)
         obs = self.reward_env.reset()

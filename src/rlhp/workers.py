@@ -46,6 +46,7 @@ REFRESH_SECONDS = 20.0
 # New labels are fitted at most this often, leaving most of a core to the policy.
 MIN_FIT_INTERVAL = 2.0
 MAX_RESTARTS = 3
+WORKER_NICENESS = 10
 
 
 class WorkerDied(RlhpError):
@@ -143,6 +144,8 @@ def _entry(
 ) -> None:
     """A worker process: runs ``WORKERS[name]`` until told to stop or orphaned."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # The policy sets the pace of the whole run: where cores are short, it goes first.
+    os.nice(WORKER_NICENESS)
     torch.set_num_threads(1)
     log = Path(run_dir) / "logs" / f"{name}.log"
     log.parent.mkdir(exist_ok=True)
