@@ -477,18 +477,7 @@ class Store:
             "WHERE b.id>? ORDER BY b.id",
             (int(after_id),),
         )
-        return [
-            Label(
-                id=int(r["id"]),
-                query_id=int(r["query_id"]),
-                left_id=int(r["left_id"]),
-                right_id=int(r["right_id"]),
-                judgement=r["judgement"],
-                labeller=r["labeller"],
-                created=float(r["created"]),
-            )
-            for r in rows
-        ]
+        return [self._label(r, r) for r in rows]  # each row carries its query's pair
 
     def count_labels(self, usable_only: bool = False) -> int:
         sql = "SELECT COUNT(*) AS n FROM labels"
