@@ -14,35 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-
-def run(args: list[str], run_dir: Path) -> dict:
-    summary = run_dir / "summary.json"
-    if not summary.exists():
-        cmd = [
-            sys.executable,
-            "-m",
-            "rlhp.cli",
-            "train",
-            *args,
-            "--run-dir",
-            str(run_dir),
-            "--no-progress",
-        ]
-        log = run_dir.with_suffix(".log")
-        run_dir.parent.mkdir(parents=True, exist_ok=True)
-        with open(log, "w") as fh:
-            proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT)
-        if proc.returncode != 0:
-            raise SystemExit(f"{' '.join(cmd)} failed; see {log}")
-    return json.loads(summary.read_text())
+from common import machine, train
 
 
 def normalised(learned: float, true: float, random: float) -> float:
@@ -80,10 +57,12 @@ def main() -> None:
         )
     started = time.time()
     with ThreadPoolExecutor(a.parallel) as pool:
-        results = list(pool.map(lambda j: (j[0], j[1], run(j[2], j[3])), jobs))
+        results = list(pool.map(lambda j: (j[0], j[1], train(j[2], j[3])), jobs))
     by_seed: dict[int, dict[str, dict]] = {}
-    for seed, kind, summary in results:
-        by_seed.setdefault(seed, {})[kind] = summary
+    memory: dict[str, tuple[float | None, float | None]] = {}
+    for seed, kind, result in results:
+        by_seed.setdefault(seed, {})[kind] = result.summary
+        memory[f"{kind}-s{seed}"] = result.rss_tenths()
 
     rows = []
     for seed, pair in sorted(by_seed.items()):
@@ -110,10 +89,11 @@ def main() -> None:
         "steps": a.steps,
         "labels": a.labels,
         "algo": a.algo,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}",
+        "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "wall_seconds": round(time.time() - started, 1),
         "seeds": rows,
+        "rss_mb_first_and_last_tenth": memory,
         "normalised_score_of_means": overall,
         "mean_of_normalised_scores": mean("normalised"),
     }

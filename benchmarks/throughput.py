@@ -20,68 +20,31 @@ Prints and writes to ``--out/throughput.json``:
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-import psutil
-
-
-def rss_mb(proc: psutil.Process) -> float:
-    total = 0
-    try:
-        for p in [proc, *proc.children(recursive=True)]:
-            with contextlib.suppress(psutil.NoSuchProcess):
-                total += p.memory_info().rss
-    except psutil.NoSuchProcess:
-        return 0.0
-    return total / 2**20
+from common import machine, train
 
 
 def run(kind: str, args: list[str], run_dir: Path) -> dict:
-    cmd = [
-        sys.executable,
-        "-m",
-        "rlhp.cli",
-        "train",
-        *args,
-        "--run-dir",
-        str(run_dir),
-        "--no-progress",
-    ]
-    if kind == "true":
-        cmd += ["--reward", "true"]
-    elif kind == "sync":
-        cmd += ["--sync"]
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
-    samples: list[tuple[float, float]] = []
-    started = time.time()
-    with open(run_dir.with_suffix(".log"), "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
-        ps = psutil.Process(proc.pid)
-        while proc.poll() is None:
-            samples.append((time.time() - started, rss_mb(ps)))
-            time.sleep(1.0)
-    if proc.returncode != 0:
-        raise SystemExit(f"{kind} run failed; see {run_dir.with_suffix('.log')}")
-    summary = json.loads((run_dir / "summary.json").read_text())
+    if run_dir.exists():
+        raise SystemExit(f"{run_dir} exists; choose another --out")
+    extra = {"true": ["--reward", "true"], "sync": ["--sync"]}.get(kind, [])
+    result = train([*args, *extra], run_dir, sample_seconds=1.0)
     with open(run_dir / "evaluations.csv", newline="") as fh:
         curve = [
             (float(r["wall_seconds"]), float(r["true_return_mean"])) for r in csv.DictReader(fh)
         ]
-    tenth = max(1, len(samples) // 10)
+    first, last = result.rss_tenths()
     return {
-        "summary": summary,
+        "summary": result.summary,
         "curve": curve,
-        "rss_first_tenth_mb": max(m for _, m in samples[:tenth]) if samples else None,
-        "rss_last_tenth_mb": max(m for _, m in samples[-tenth:]) if samples else None,
-        "rss_peak_mb": max(m for _, m in samples) if samples else None,
+        "rss_first_tenth_mb": first,
+        "rss_last_tenth_mb": last,
+        "rss_peak_mb": max((m for _, m in result.rss), default=None),
     }
 
 
@@ -110,8 +73,6 @@ def main() -> None:
     results = {}
     for kind in kinds:
         run_dir = out / f"{kind}-s{a.seed}"
-        if run_dir.exists():
-            raise SystemExit(f"{run_dir} exists; choose another --out")
         results[kind] = run(kind, common, run_dir)
         s = results[kind]["summary"]
         print(
@@ -121,7 +82,7 @@ def main() -> None:
     true_sps = results["true"]["summary"]["env_steps_per_second"]
     report = {
         "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "throughput_ratio_async_over_true": results["async"]["summary"]["env_steps_per_second"]
         / true_sps,

@@ -1,0 +1,67 @@
+"""What the benchmark scripts share: running one `rlhp train` while sampling its memory."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import psutil
+
+
+def machine() -> str:
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def rss_mb(proc: psutil.Process) -> float:
+    """Resident memory of a process and all its children (the run's workers), in MiB."""
+    total = 0
+    try:
+        for p in [proc, *proc.children(recursive=True)]:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                total += p.memory_info().rss
+    except psutil.NoSuchProcess:
+        return 0.0
+    return total / 2**20
+
+
+@dataclass
+class TrainResult:
+    summary: dict
+    rss: list[tuple[float, float]] = field(default_factory=list)  # (seconds, MiB)
+
+    def rss_tenths(self) -> tuple[float | None, float | None]:
+        """Peak memory in the first and in the last tenth of the run."""
+        if not self.rss:
+            return None, None
+        tenth = max(1, len(self.rss) // 10)
+        return max(m for _, m in self.rss[:tenth]), max(m for _, m in self.rss[-tenth:])
+
+
+def train(args: list[str], run_dir: Path, sample_seconds: float = 2.0) -> TrainResult:
+    """Run ``rlhp train ARGS --run-dir RUN_DIR`` (reusing a finished run) and sample its RSS."""
+    summary_path = run_dir / "summary.json"
+    samples: list[tuple[float, float]] = []
+    if not summary_path.exists():
+        cmd = [sys.executable, "-m", "rlhp.cli", "train", *args, "--run-dir", str(run_dir)]
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        log_path = run_dir.with_suffix(".log")
+        started = time.time()
+        with open(log_path, "w") as log:
+            proc = subprocess.Popen([*cmd, "--no-progress"], stdout=log, stderr=subprocess.STDOUT)
+            ps = psutil.Process(proc.pid)
+            while proc.poll() is None:
+                samples.append((round(time.time() - started, 1), round(rss_mb(ps), 1)))
+                time.sleep(sample_seconds)
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed; see {log_path}")
+        (run_dir / "rss.json").write_text(json.dumps(samples))
+    elif (run_dir / "rss.json").exists():
+        samples = [tuple(s) for s in json.loads((run_dir / "rss.json").read_text())]
+    return TrainResult(json.loads(summary_path.read_text()), samples)
