@@ -304,13 +304,19 @@ class Run:
         if self.async_mode:
             self._handover()
             self.store.set_meta("pool_ready", True)
-            # RL starts once the fitter has pre-trained on the first labels.
-            while not self.follower.refresh():
+            # RL starts once the reward model is pre-trained on the first labels. The policy has
+            # nothing else to do meanwhile, so this process does the pre-training itself.
+            while self.store.count_labels() < self.schedule.initial and not (
+                self.follower.refresh()  # (a resumed run may have its version already)
+            ):
                 self.workers.check()
                 self.pbar.set_postfix_str(
-                    f"pre-training on {self.store.count_labels()}/{self.schedule.initial} labels"
+                    f"waiting for labels {self.store.count_labels()}/{self.schedule.initial}"
                 )
                 time.sleep(0.2)
+            if self.follower.version == 0:
+                info = self.fitter.fit_and_publish(self.cfg.fit.pretrain_epochs)
+                self.follower.version = info["version"] if info else 0
         else:
             self._round(epochs=self.cfg.fit.pretrain_epochs)
         self.state["initial_done"] = True

@@ -18,9 +18,12 @@ disappears, so no orphan outlives a run.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing as mp
 import os
 import signal
+import sys
 import time
 import traceback
 from collections.abc import Callable
@@ -47,6 +50,7 @@ REFRESH_SECONDS = 20.0
 MIN_FIT_INTERVAL = 2.0
 MAX_RESTARTS = 3
 WORKER_NICENESS = 10
+PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
 
 class WorkerDied(RlhpError):
@@ -118,15 +122,16 @@ def _fitter(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[
     if latest is not None:  # a restart or a resume: go on from the newest version
         model.load(run_dir / "models" / latest["path"])
     fitter = RewardFitter(store, model, run_dir / "models", cfg.fit.val_fraction)
-    schedule = LabelSchedule(cfg.labels, cfg.steps, cfg.initial_label_fraction, preset.label_rate_c)
     last_publish = time.time()
     while not stop():
         n = store.count_labels()
-        pretrained = model.fits > 0
-        if not pretrained:
-            # Paper A.1/A.2: the reward model is pre-trained on the first labels before RL starts.
-            if store.get_meta("pool_ready", False) and n >= schedule.initial:
-                fitter.fit_and_publish(cfg.fit.pretrain_epochs)
+        if model.fits == 0:
+            # The policy's process pre-trains the first version (paper A.1/A.2) while it waits
+            # to start RL; the fitter goes on from there.
+            latest = store.latest_model()
+            if latest is not None:
+                model.load(run_dir / "models" / latest["path"])
+                fitter.dataset()  # take in the labels that version was fitted on
                 last_publish = time.time()
         elif (n > fitter.n_labels and time.time() - last_publish > MIN_FIT_INTERVAL) or (
             time.time() - last_publish > REFRESH_SECONDS
@@ -139,10 +144,20 @@ def _fitter(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[
 WORKERS = {"labeller": _labeller, "fitter": _fitter}
 
 
+def _die_with_parent(parent: int) -> None:
+    """Have the kernel kill this process when its parent dies (Linux), however busy the CPU."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before the request above took effect
+        os._exit(1)
+
+
 def _entry(
     name: str, run_dir: str, cfg_dict: dict, preset: EnvPreset, stop_event, parent: int
 ) -> None:
     """A worker process: runs ``WORKERS[name]`` until told to stop or orphaned."""
+    _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # The policy sets the pace of the whole run: where cores are short, it goes first.
     os.nice(WORKER_NICENESS)
