@@ -14,7 +14,8 @@ from rlhp.errors import RlhpError
 _SUBCOMMAND_MODULES = ("rlhp.web.cli", "rlhp.sweep", "rlhp.report")
 
 
-def _positive_int(text: str) -> int:
+def _integer(text: str) -> int:
+    """An integer, also written like 1e6; its range is checked with the rest of the config."""
     try:
         return int(float(text)) if "e" in text.lower() else int(text)
     except ValueError:
@@ -32,8 +33,8 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--env", dest="env_id", default=C.DEFAULT_ENV, help="Gymnasium env id")
-    p.add_argument("--steps", type=_positive_int, default=C.DEFAULT_STEPS, help="env step budget")
-    p.add_argument("--labels", type=_positive_int, default=C.DEFAULT_LABELS, help="label budget")
+    p.add_argument("--steps", type=_integer, default=C.DEFAULT_STEPS, help="env step budget")
+    p.add_argument("--labels", type=_integer, default=C.DEFAULT_LABELS, help="label budget")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--run-dir", default=None, help="run directory (default: runs/ENV-sSEED)")
     p.add_argument("--algo", default="ppo", help="|".join(C.ALGOS))
@@ -48,11 +49,11 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: preset)")
     p.add_argument("--segment-steps", type=int, default=None, help="segment length in steps")
     p.add_argument(
-        "--eval-every", type=_positive_int, default=None, help="env steps between evaluations"
+        "--eval-every", type=_integer, default=None, help="env steps between evaluations"
     )
     p.add_argument(
         "--checkpoint-every",
-        type=_positive_int,
+        type=_integer,
         default=None,
         help="env steps between checkpoints",
     )
