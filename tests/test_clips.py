@@ -18,6 +18,7 @@ from rlhp.web.clips import (
     frame_indices,
     sprite_sheet,
 )
+from segment_helpers import step_segment
 
 
 def stepped_segment(env_id: str, steps: int, seed: int = 0, segment_id: int = 1) -> Segment:
@@ -25,23 +26,10 @@ def stepped_segment(env_id: str, steps: int, seed: int = 0, segment_id: int = 1)
     env = get_preset(env_id).make_env()
     env.reset(seed=seed)
     env.action_space.seed(seed)
-    obs, actions, rewards, states = [], [], [], []
-    for _ in range(steps):
-        action = env.action_space.sample()
-        o, r, _, _, info = env.step(action)
-        obs.append(o)
-        actions.append(action)
-        rewards.append(r)
-        states.append(info.get("render_state"))
-    env.close()
-    return Segment(
-        obs=np.asarray(obs, dtype=np.float32),
-        actions=np.asarray(actions),
-        true_rewards=np.asarray(rewards, dtype=np.float32),
-        states=None if states[0] is None else np.asarray(states),
-        env_step=100,
-        id=segment_id,
-    )
+    try:
+        return step_segment(env, steps, env_step=100, segment_id=segment_id)
+    finally:
+        env.close()
 
 
 def tiles(path: Path, clip) -> list[np.ndarray]:

@@ -13,14 +13,13 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from rlhp.cli import main
 from rlhp.presets import get_preset
-from rlhp.segments import Segment
 from rlhp.store import Store
 from rlhp.web.server import MAX_BODY_BYTES, LabelServer
+from segment_helpers import step_segment
 
 ENV_ID = "InvertedPendulum-v5"
 TOKEN = "test-token-0123456789"
@@ -38,25 +37,7 @@ def make_run(
     env = get_preset(env_id).make_env()
     env.reset(seed=0)
     env.action_space.seed(0)
-    segments = []
-    for k in range(n_segments):
-        obs, actions, rewards, states = [], [], [], []
-        for _ in range(steps):
-            action = env.action_space.sample()
-            o, r, _, _, info = env.step(action)
-            obs.append(o)
-            actions.append(action)
-            rewards.append(r)
-            states.append(info.get("render_state"))
-        segments.append(
-            Segment(
-                obs=np.asarray(obs, dtype=np.float32),
-                actions=np.asarray(actions),
-                true_rewards=np.asarray(rewards, dtype=np.float32),
-                states=None if states[0] is None else np.asarray(states),
-                env_step=k * steps,
-            )
-        )
+    segments = [step_segment(env, steps, env_step=k * steps) for k in range(n_segments)]
     env.close()
     with Store(run_dir) as store:
         store.set_meta("env_id", env_id)
