@@ -52,11 +52,6 @@ class Segment:
     def true_return(self) -> float:
         return float(np.sum(self.true_rewards))
 
-    @property
-    def nbytes(self) -> int:
-        extra = 0 if self.states is None else self.states.nbytes
-        return self.obs.nbytes + self.actions.nbytes + self.true_rewards.nbytes + extra
-
 
 @dataclass
 class _Partial:

@@ -19,6 +19,7 @@ import math
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -306,14 +307,8 @@ class Run:
             self.store.set_meta("pool_ready", True)
             # RL starts once the reward model is pre-trained on the first labels. The policy has
             # nothing else to do meanwhile, so this process does the pre-training itself.
-            while self.store.count_labels() < self.schedule.initial and not (
-                self.follower.refresh()  # (a resumed run may have its version already)
-            ):
-                self.workers.check()
-                self.pbar.set_postfix_str(
-                    f"waiting for labels {self.store.count_labels()}/{self.schedule.initial}"
-                )
-                time.sleep(0.2)
+            # (A resumed run may have its first version already.)
+            self._wait_for_labels(self.schedule.initial, poll=0.2, done=self.follower.refresh)
             if self.follower.version == 0:
                 info = self.fitter.fit_and_publish(self.cfg.fit.pretrain_epochs)
                 self.follower.version = info["version"] if info else 0
@@ -364,14 +359,8 @@ class Run:
         self.workers.check()
         lag = self.cfg.max_label_lag
         if lag is not None and self.state["initial_done"]:
-            due = self.schedule.due(steps)
-            while self.store.count_labels() < due - lag:
-                # The teacher is behind: hold the policy until it catches up.
-                self.workers.check()
-                self.pbar.set_postfix_str(
-                    f"waiting for labels {self.store.count_labels()}/{due - lag}"
-                )
-                time.sleep(0.5)
+            # The teacher is behind: hold the policy until it catches up.
+            self._wait_for_labels(self.schedule.due(steps) - lag)
         self.pbar.set_postfix(
             labels=self.store.count_labels(),
             reward_v=self.follower.version,
@@ -404,9 +393,17 @@ class Run:
             if not self.state["initial_done"]
             else (due - lag if lag is not None else 0)
         )
-        while self.store.count_labels() < need:
+        self._wait_for_labels(need)
+
+    def _wait_for_labels(
+        self, need: int, poll: float = 0.5, done: Callable[[], bool] = lambda: False
+    ) -> None:
+        """Hold the policy until the store has ``need`` labels (or ``done()`` says stop)."""
+        while self.store.count_labels() < need and not done():
+            if self.workers is not None:
+                self.workers.check()
             self.pbar.set_postfix_str(f"waiting for labels {self.store.count_labels()}/{need}")
-            time.sleep(0.5)
+            time.sleep(poll)
 
     # -- evaluation and records ---------------------------------------------------------------
 
