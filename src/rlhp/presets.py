@@ -6,8 +6,8 @@ instructions and tuned agent hyperparameters. Any other Gymnasium id gets :func:
 built from the env's own spaces and ``dt``; no code anywhere branches on an env name.
 
 Agent hyperparameters are rl-baselines3-zoo's published tuned values (``hyperparams/ppo.yml``,
-entries for the same tasks, MuJoCo v4 / classic control), with the paper's entropy bonus where the
-paper sets one.
+entries for the same tasks, MuJoCo v4 / classic control; ``trpo.yml``, ``sac.yml`` and ``a2c.yml``
+for the MuJoCo tasks they list), with the paper's entropy bonus where the paper sets one.
 """
 
 from __future__ import annotations
@@ -72,11 +72,42 @@ def _segment_steps(dt: float) -> int:
     return int(min(hi, max(lo, round(SEGMENT_SECONDS / dt))))
 
 
+# rl-baselines3-zoo's values for the other algorithms on the MuJoCo tasks it lists
+# (hyperparams/trpo.yml "Mujoco Envs", sac.yml and a2c.yml "Mujoco Envs": HalfCheetah, Hopper,
+# Walker2d, Ant, Swimmer; the zoo's n_envs is left to the preset). Swimmer's gamma is 0.9999.
+_ZOO_TRPO_MUJOCO = {
+    "batch_size": 128,
+    "n_steps": 1024,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "sub_sampling_factor": 1,
+    "cg_max_steps": 25,
+    "cg_damping": 0.1,
+    "n_critic_updates": 20,
+    "learning_rate": 1e-3,
+}
+_ZOO_OTHERS = {
+    "HalfCheetah-v5": {"trpo": {**_ZOO_TRPO_MUJOCO, "target_kl": 0.04}},
+    "Hopper-v5": {"trpo": _ZOO_TRPO_MUJOCO},
+    "Walker2d-v5": {"trpo": _ZOO_TRPO_MUJOCO},
+    "Ant-v5": {"trpo": _ZOO_TRPO_MUJOCO},
+    "Swimmer-v5": {
+        "trpo": {**_ZOO_TRPO_MUJOCO, "gamma": 0.9999},
+        "sac": {"learning_starts": 10_000, "gamma": 0.9999},
+        "a2c": {"gamma": 0.9999},
+    },
+}
+
+
 def _mujoco(env_id: str, dt: float, ppo: dict[str, Any], **kw: Any) -> EnvPreset:
     kw.setdefault("horizon", 1000)
     kw.setdefault("segment_steps", _segment_steps(dt))
-    # Paper A.1: entropy bonus 0.01 for the robotics tasks (Swimmer 0.001) with TRPO.
-    algos = {"ppo": ppo, "trpo": {"gamma": 0.995, "gae_lambda": 0.97}}
+    zoo = _ZOO_OTHERS.get(env_id)
+    if zoo is None:
+        # Not in the zoo's MuJoCo lists: the paper's TRPO discounting (A.1), SB3's defaults.
+        algos = {"ppo": ppo, "trpo": {"gamma": 0.995, "gae_lambda": 0.97}}
+    else:
+        algos = {"ppo": ppo, "sac": {"learning_starts": 10_000}, **zoo}
     return EnvPreset(env_id=env_id, algo_kwargs=algos, **kw)
 
 
