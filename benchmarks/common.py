@@ -44,8 +44,13 @@ class TrainResult:
         return max(m for _, m in self.rss[:tenth]), max(m for _, m in self.rss[-tenth:])
 
 
-def train(args: list[str], run_dir: Path, sample_seconds: float = 2.0) -> TrainResult:
-    """Run ``rlhp train ARGS --run-dir RUN_DIR`` (reusing a finished run) and sample its RSS."""
+def train(
+    args: list[str], run_dir: Path, sample_seconds: float = 2.0, env: dict | None = None
+) -> TrainResult:
+    """Run ``rlhp train ARGS --run-dir RUN_DIR`` (reusing a finished run) and sample its RSS.
+
+    ``env``: variables to set for the run, on top of this process's environment.
+    """
     summary_path = run_dir / "summary.json"
     samples: list[tuple[float, float]] = []
     if not summary_path.exists():
@@ -54,7 +59,12 @@ def train(args: list[str], run_dir: Path, sample_seconds: float = 2.0) -> TrainR
         log_path = run_dir.with_suffix(".log")
         started = time.time()
         with open(log_path, "w") as log:
-            proc = subprocess.Popen([*cmd, "--no-progress"], stdout=log, stderr=subprocess.STDOUT)
+            proc = subprocess.Popen(
+                [*cmd, "--no-progress"],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env={**os.environ, **(env or {})},
+            )
             ps = psutil.Process(proc.pid)
             while proc.poll() is None:
                 samples.append((round(time.time() - started, 1), round(rss_mb(ps), 1)))

@@ -57,7 +57,9 @@ def main() -> None:
         )
     started = time.time()
     with ThreadPoolExecutor(a.parallel) as pool:
-        results = list(pool.map(lambda j: (j[0], j[1], train(j[2], j[3])), jobs))
+        # Runs side by side share the machine: none keeps a CPU free of its workers.
+        env = {"RLHP_PIN_CPUS": "0"} if a.parallel > 1 else None
+        results = list(pool.map(lambda j: (j[0], j[1], train(j[2], j[3], env=env)), jobs))
     by_seed: dict[int, dict[str, dict]] = {}
     memory: dict[str, tuple[float | None, float | None]] = {}
     for seed, kind, result in results:

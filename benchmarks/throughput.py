@@ -5,7 +5,14 @@ Runs, one after the other on the same machine and seed:
 1. ``true``  — the agent on the true reward (no reward model, no queries);
 2. ``async`` — the full method, three processes (3-member ensemble, disagreement selection and
    reward fitting running beside the policy);
-3. ``sync``  — the full method in one process (unless ``--no-sync``).
+3. ``sync``  — the full method in one process (unless ``--no-sync``);
+
+then, with ``--repeats N``, ``true`` and ``async`` again N − 1 times, alternating, so that a slow
+spell of a shared machine falls on both. The ratio is of the mean env steps/s.
+
+Env steps/s is the summary's ``env_steps_per_second``: env steps over the time from the start
+to the policy's last step, evaluations left out (for ``async`` the last labels and fit after the
+last step are not in it). The ratio of whole wall times is printed beside it.
 
 While each run goes, the resident memory of the run's processes (main and workers) is sampled.
 Prints and writes to ``--out/throughput.json``:
@@ -61,6 +68,7 @@ def main() -> None:
     p.add_argument("--target", type=float, default=1500.0, help="true return to time")
     p.add_argument("--eval-every", type=int, default=10_000)
     p.add_argument("--no-sync", action="store_true", help="skip the --sync run")
+    p.add_argument("--repeats", type=int, default=1, help="runs of true and async each")
     p.add_argument("--out", default="runs/throughput")
     a = p.parse_args()
 
@@ -69,41 +77,52 @@ def main() -> None:
         "--env", a.env, "--steps", str(a.steps), "--labels", str(a.labels),
         "--seed", str(a.seed), "--eval-every", str(a.eval_every),
     ]  # fmt: skip
-    kinds = ["true", "async"] + ([] if a.no_sync else ["sync"])
-    results = {}
-    for kind in kinds:
-        run_dir = out / f"{kind}-s{a.seed}"
-        results[kind] = run(kind, common, run_dir)
-        s = results[kind]["summary"]
+    order = ["true", "async"] + ([] if a.no_sync else ["sync"])
+    order += ["true", "async"] * (a.repeats - 1)
+    results: dict[str, list[dict]] = {}
+    for kind in order:
+        i = len(results.get(kind, []))
+        run_dir = out / (f"{kind}-s{a.seed}" + (f"-r{i}" if i else ""))
+        r = run(kind, common, run_dir)
+        results.setdefault(kind, []).append(r)
+        s = r["summary"]
         print(
-            f"{kind}: {s['env_steps_per_second']} env steps/s, true return {s['true_return']:.1f}"
+            f"{run_dir.name}: {s['env_steps_per_second']} env steps/s, "
+            f"wall {s['wall_seconds']} s, true return {s['true_return']:.1f}",
+            flush=True,
         )
 
-    true_sps = results["true"]["summary"]["env_steps_per_second"]
+    def mean(kind: str, key: str) -> float:
+        return sum(r["summary"][key] for r in results[kind]) / len(results[kind])
+
+    true_sps, true_wall = mean("true", "env_steps_per_second"), mean("true", "wall_seconds")
     report = {
         "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
-        "throughput_ratio_async_over_true": results["async"]["summary"]["env_steps_per_second"]
-        / true_sps,
+        "throughput_ratio_async_over_true": mean("async", "env_steps_per_second") / true_sps,
+        "wall_ratio_true_over_async": true_wall / mean("async", "wall_seconds"),
         "target_return": a.target,
         "runs": {
-            kind: {
-                "env_steps_per_second": r["summary"]["env_steps_per_second"],
-                "wall_seconds": r["summary"]["wall_seconds"],
-                "true_return": r["summary"]["true_return"],
-                "seconds_to_target": time_to(r["curve"], a.target),
-                "rss_first_tenth_mb": r["rss_first_tenth_mb"],
-                "rss_last_tenth_mb": r["rss_last_tenth_mb"],
-                "rss_peak_mb": r["rss_peak_mb"],
-            }
-            for kind, r in results.items()
+            kind: [
+                {
+                    "env_steps_per_second": r["summary"]["env_steps_per_second"],
+                    "wall_seconds": r["summary"]["wall_seconds"],
+                    "policy_seconds": r["summary"].get("policy_seconds"),
+                    "eval_seconds": r["summary"]["eval_seconds"],
+                    "true_return": r["summary"]["true_return"],
+                    "seconds_to_target": time_to(r["curve"], a.target),
+                    "rss_first_tenth_mb": r["rss_first_tenth_mb"],
+                    "rss_last_tenth_mb": r["rss_last_tenth_mb"],
+                    "rss_peak_mb": r["rss_peak_mb"],
+                }
+                for r in rs
+            ]
+            for kind, rs in results.items()
         },
     }
     if "sync" in results:
-        report["throughput_ratio_sync_over_true"] = (
-            results["sync"]["summary"]["env_steps_per_second"] / true_sps
-        )
+        report["throughput_ratio_sync_over_true"] = mean("sync", "env_steps_per_second") / true_sps
     out.mkdir(parents=True, exist_ok=True)
     (out / "throughput.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))

@@ -62,3 +62,37 @@ def test_each_ablation_changes_what_it_says(tmp_path, ablation):
     if ablation == "target":
         assert saved["fit"]["loss"] == "target"
     assert np.isfinite(summary["true_return"])
+
+
+@pytest.mark.parametrize("env_id", ["HalfCheetah-v5", "Swimmer-v5", "Reacher-v5"])
+@pytest.mark.parametrize("algo", ["a2c", "trpo", "sac"])
+def test_each_mujoco_preset_builds_each_algorithm_with_its_values(env_id, algo):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rlhp.agents import make_agent
+    from rlhp.presets import get_preset
+
+    preset = get_preset(env_id)
+    venv = DummyVecEnv([preset.make_env])
+    try:
+        agent = make_agent(algo, venv, preset, seed=0)
+        for key, value in preset.algo_kwargs.get(algo, {}).items():
+            assert getattr(agent, key) == value, key  # the tuned value reached the agent
+    finally:
+        venv.close()
+
+
+def test_a_resumed_sac_run_gets_its_replay_buffer_back(tmp_path):
+    from rlhp.training import Run, plan_run
+
+    cfg = tiny(tmp_path, algo="sac")
+    train(cfg)
+    run = Run(plan_run(cfg, resume=True))
+    try:
+        buffer, n_envs = run.agent.replay_buffer, run.agent.n_envs
+        assert run.agent.num_timesteps > 0
+        # Every transition but the last step's (SB3 stores a step after the callback that
+        # ended training has run, so that one is never stored).
+        assert buffer.size() * n_envs == run.agent.num_timesteps - n_envs
+    finally:
+        run.store.close()

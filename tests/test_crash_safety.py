@@ -113,6 +113,27 @@ def test_a_worker_killed_by_a_signal_is_restarted(tmp_path, worker):
     # Spawned in the order labeller, fitter.
     victim = sorted(workers, key=lambda p: p.create_time())[0 if worker == "labeller" else 1]
     victim.send_signal(signal.SIGKILL)
+    if len(os.sched_getaffinity(0)) >= 2:
+        # The workers keep off one CPU, left to the policy; a restarted worker stays off it too.
+        survivor = next(p for p in workers if p.pid != victim.pid)
+        policy = set(psutil.Process(proc.pid).cpu_affinity()) - set(survivor.cpu_affinity())
+        assert len(policy) == 1
+        deadline, checked = time.time() + 60, []
+        # (A new worker runs on all its parent's CPUs until its entry point moves it, a moment.)
+        while time.time() < deadline and not (
+            len(checked) == 2 and all(not cpus & policy for _, cpus in checked)
+        ):
+            checked = []
+            for p in family(proc)[1:]:
+                try:
+                    if p.pid != victim.pid and "spawn_main" in " ".join(p.cmdline()):
+                        checked.append((p.pid, set(p.cpu_affinity())))
+                except psutil.Error:  # a zombie, or gone
+                    pass
+            time.sleep(0.2)
+        assert len(checked) == 2 and survivor.pid in dict(checked), checked
+        for _, cpus in checked:
+            assert cpus and not cpus & policy, (policy, cpus)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err[-2000:]
     summary = json.loads((run_dir / "summary.json").read_text())

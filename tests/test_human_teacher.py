@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import re
+import socket
 import subprocess
 import sys
 import threading
 import urllib.error
 import urllib.request
 from urllib.parse import urlsplit
+
+import psutil
 
 from rlhp.store import Store
 
@@ -46,6 +49,15 @@ def test_a_person_on_the_page_teaches_the_run(tmp_path):
     parts = urlsplit(url)
     assert parts.hostname == "127.0.0.1"
     base, token = f"{parts.scheme}://{parts.netloc}", parts.query.split("token=")[1]
+    # The page (and its clip rendering) lives in a worker process, not in the policy's.
+    main = psutil.Process(proc.pid)
+    listening = {
+        p.pid
+        for p in [main, *main.children(recursive=True)]
+        if any(c.status == psutil.CONN_LISTEN and c.laddr.port == parts.port
+               for c in p.net_connections())
+    }  # fmt: skip
+    assert listening and proc.pid not in listening
 
     answered: list[int] = []
 
@@ -64,7 +76,10 @@ def test_a_person_on_the_page_teaches_the_run(tmp_path):
             left, right = store.get_segments([q.left_id, q.right_id])
             judgement = "left" if left.true_return > right.true_return else "right"
             body = {"query_id": q.id, "judgement": judgement, "labeller": "tester"}
-            status, _ = _request(f"{base}/api/label", token, body)
+            try:
+                status, _ = _request(f"{base}/api/label", token, body)
+            except (urllib.error.URLError, ConnectionError):
+                break  # the run ended and its server with it
             assert status == 200
             answered.append(q.id)
         store.close()
@@ -82,3 +97,21 @@ def test_a_person_on_the_page_teaches_the_run(tmp_path):
         assert store.count_labels() == len(set(answered)) >= labels // 4
         assert store.latest_model() is not None
     assert summary["teacher"] == "human" and summary["env_steps"] <= 4000
+
+
+def test_a_port_in_use_stops_the_run_with_a_clear_error(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        proc = subprocess.run(
+            [
+                sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1",
+                "--steps", "4000", "--labels", "12", "--teacher", "human", "--port", str(port),
+                "--run-dir", str(tmp_path / "run"), "--no-progress",
+            ],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    assert proc.returncode != 0
+    last = proc.stderr.strip().splitlines()[-1]
+    assert "cannot listen" in last and str(port) in last, proc.stderr[-2000:]

@@ -259,7 +259,7 @@ class RewardModel:
         self.out_mean = torch.zeros(k)
         self.out_std = torch.ones(k)
         self.fits = 0
-        self._frozen: tuple | None = None
+        self._frozen: list | None = None
 
     @property
     def k(self) -> int:
@@ -273,35 +273,55 @@ class RewardModel:
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Normalised ensemble-mean r̂ for a batch ``(B, ...)`` → ``(B,)`` float32.
 
-        This runs on every env step, so it uses a NumPy copy of the weights: for the few rows
-        of one VecEnv step, NumPy's matmul costs a fraction of a torch call's overhead.
+        This runs on every env step, so it uses a NumPy copy of the weights with the members
+        side by side: one matmul per layer for the whole ensemble (block-diagonal after the
+        first), the input standardisation folded into the first layer and the output
+        normalisation and the mean over members into the last. For the few rows of one VecEnv
+        step that is a fraction of a torch call's overhead.
         """
         if self._frozen is None:
             self._freeze()
-        layers, in_mean, in_std, out_mean, out_std = self._frozen
-        x = (self.encoder.numpy(obs, actions) - in_mean) / in_std  # (B, d)
-        x = np.broadcast_to(x, (self.k, *x.shape))
+        layers = self._frozen
+        x = self.encoder.numpy(obs, actions)  # (B, d)
+        slope = self.cfg.leaky_relu_slope
         last = len(layers) - 1
         for i, (w, b) in enumerate(layers):
             x = x @ w + b
             if i < last:
-                x = np.where(x > 0, x, self.cfg.leaky_relu_slope * x)
-        raw = x[..., 0]  # (k, B); dropout is off at prediction time
-        norm = (raw - out_mean[:, None]) / out_std[:, None] * self.reward_std
-        return norm.mean(0).astype(np.float32)
+                x = np.maximum(x, slope * x) if 0 <= slope <= 1 else np.where(x > 0, x, slope * x)
+        return x[:, 0].astype(np.float32)
 
     def _freeze(self) -> None:
-        layers = [
-            (w.detach().numpy().copy(), b.detach().numpy().copy())
-            for w, b in zip(self.net.weights, self.net.biases, strict=True)
+        """Build the fused NumPy layers :meth:`predict` uses (float64, so folding loses nothing)."""
+        k = self.k
+        ws = [w.detach().double().numpy() for w in self.net.weights]  # (k, d_in, d_out)
+        bs = [b.detach().double().numpy()[:, 0, :] for b in self.net.biases]  # (k, d_out)
+        in_mean = self.in_mean.double().numpy()
+        in_std = self.in_std.double().numpy()
+        out_mean = self.out_mean.double().numpy()
+        out_std = self.out_std.double().numpy()
+        layers = []
+        for i, (w, b) in enumerate(zip(ws, bs, strict=True)):
+            d_in, d_out = w.shape[1:]
+            if i == 0:
+                # ((x − m) / s) @ W + b  =  x @ (W / s) + (b − (m / s) @ W), for every member.
+                scaled = w / in_std[None, :, None]
+                fused_w = np.concatenate(list(scaled), axis=1)  # (d, k·d_out)
+                fused_b = np.concatenate([b[j] - (in_mean / in_std) @ w[j] for j in range(k)])
+            else:
+                fused_w = np.zeros((k * d_in, k * d_out))
+                for j in range(k):
+                    fused_w[j * d_in : (j + 1) * d_in, j * d_out : (j + 1) * d_out] = w[j]
+                fused_b = b.reshape(-1)
+            layers.append([fused_w, fused_b])
+        # Last layer: mean over members of (raw_j − mean_j) / std_j · reward_std.
+        scale = self.reward_std / (k * out_std)  # (k,)
+        w_last, b_last = layers[-1]
+        layers[-1] = [
+            (w_last * scale[None, :]).sum(1, keepdims=True),
+            np.array([float(((b_last - out_mean) * scale).sum())]),
         ]
-        self._frozen = (
-            layers,
-            self.in_mean.numpy().copy(),
-            self.in_std.numpy().copy(),
-            self.out_mean.numpy().copy(),
-            self.out_std.numpy().copy(),
-        )
+        self._frozen = [(w.astype(np.float32), b.astype(np.float32)) for w, b in layers]
 
     def _changed(self) -> None:
         """Weights or normalisation changed: the NumPy copy used by :meth:`predict` is stale."""

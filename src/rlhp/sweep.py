@@ -273,6 +273,8 @@ def run_cell(cell: Cell, out: str, python: str | None = None) -> CellOutcome:
     env.update(
         OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", RLHP_TORCH_THREADS="1"
     )
+    # Cells share the machine: one CPU kept free of workers would be the same CPU for all.
+    env["RLHP_PIN_CPUS"] = "0"
     start = time.perf_counter()
     with out_log.open("w") as fout, err_log.open("w") as ferr:
         proc = subprocess.run(

@@ -17,6 +17,7 @@ import csv
 import json
 import math
 import os
+import secrets
 import shutil
 import time
 from collections.abc import Callable
@@ -29,6 +30,7 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from tqdm import tqdm
 
@@ -46,13 +48,15 @@ from rlhp.segments import Segment
 from rlhp.selection import make_selector
 from rlhp.store import DB_NAME, Store
 from rlhp.teachers import Teacher, make_teacher
-from rlhp.workers import ModelFollower, Workers
+from rlhp.workers import SERVER_PORT_KEY, ModelFollower, Workers
 
 # In the asynchronous mode the policy hands over its segments, reports its step count, picks up
 # new reward versions and checks on the workers every this many env steps.
 SYNC_EVERY = 500
 # After the last step, how long to wait for a synthetic teacher's last labels and their fit.
 FINAL_WAIT_SECONDS = 120.0
+# How long the labelling server worker may take to start listening.
+SERVER_START_SECONDS = 60.0
 
 EVAL_FIELDS = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]
 
@@ -240,8 +244,7 @@ class Run:
         self._start_server()
         try:
             if self.async_mode:
-                self.workers = Workers(self.run_dir, cfg, self.preset)
-                self.workers.start()
+                self._start_workers()
             if self.learned and not self.state["initial_done"]:
                 self._initial_labels()
             remaining = cfg.steps - self.state["env_steps"]
@@ -252,11 +255,14 @@ class Run:
                     reset_num_timesteps=self.agent.num_timesteps == 0,
                     tb_log_name="rlhp",
                 )
+            self._policy_done()
+            # The final evaluation runs while the workers ask and fit the last labels.
+            returns = self._evaluate(cfg.final_eval_episodes)
             if self.async_mode:
                 self._final_handover()
             elif self.learned:
                 self._round(final=True)
-            return self._finish()
+            return self._finish(returns)
         except KeyboardInterrupt:
             self._checkpoint()
             raise
@@ -266,6 +272,31 @@ class Run:
             self.pbar.close()
             self._stop_server()
             self.store.close()
+
+    def _start_workers(self) -> None:
+        names, kwargs = ["labeller", "fitter"], {}
+        human = self.cfg.teacher == "human"
+        if human:
+            # The page renders clips on CPU: it runs beside the policy, not in its process.
+            names.append("server")
+            token = secrets.token_urlsafe(24)
+            kwargs["server"] = {"host": self.host, "port": self.port, "token": token}
+            self.store.set_meta(SERVER_PORT_KEY, None)
+        self.workers = Workers(self.run_dir, self.cfg, self.preset, names, kwargs)
+        self.workers.start()
+        if human:
+            from rlhp.web.server import page_url
+
+            deadline = time.time() + SERVER_START_SECONDS
+            while (port := self.store.get_meta(SERVER_PORT_KEY)) is None:
+                self.workers.check()  # a server that cannot listen stops the run with why
+                if time.time() > deadline:
+                    raise RlhpError(
+                        f"the labelling server did not start in {SERVER_START_SECONDS:.0f} s"
+                    )
+                time.sleep(0.1)
+            kwargs["server"]["port"] = int(port)  # a restart comes back at the same address
+            tqdm.write(f"labelling page: {page_url(self.host, int(port), token)}")
 
     def after_step(self) -> bool:
         steps = self.reward_env.env_steps
@@ -461,9 +492,13 @@ class Run:
     def _wall(self) -> float:
         return self._wall_base + (time.time() - self._started)
 
-    def _finish(self) -> dict[str, Any]:
+    def _policy_done(self) -> None:
+        """The policy has taken its last step: the time it trained for ends here."""
+        if "policy_seconds" not in self.state:  # (a resumed run may have finished before)
+            self.state["policy_seconds"] = self._wall() - self.state["eval_seconds"]
+
+    def _finish(self, returns: np.ndarray) -> dict[str, Any]:
         cfg = self.cfg
-        returns = self._evaluate(cfg.final_eval_episodes)
         started = time.time()
         random_returns = evaluate(
             self.preset,
@@ -491,9 +526,12 @@ class Run:
             "random_return": float(random_returns.mean()),
             "wall_seconds": round(wall, 2),
             "eval_seconds": round(self.state["eval_seconds"], 2),
-            # Training throughput: the time spent evaluating the policy is not counted.
+            # Time from the start to the policy's last step, evaluations left out.
+            "policy_seconds": round(self.state["policy_seconds"], 2),
+            # Training throughput: env steps over policy_seconds. The wait for the last labels
+            # and fit after the last step is in wall_seconds, not here.
             "env_steps_per_second": round(
-                self.reward_env.env_steps / max(wall - self.state["eval_seconds"], 1e-9), 1
+                self.reward_env.env_steps / max(self.state["policy_seconds"], 1e-9), 1
             ),
             "reward_val_accuracy": None,
             "reward_true_correlation": None,
@@ -530,6 +568,9 @@ class Run:
         self.state["env_steps"] = self.reward_env.env_steps
         self.state["wall_seconds"] = self._wall() if hasattr(self, "_started") else 0.0
         self.agent.save(tmp / "policy.zip")
+        if isinstance(self.agent, OffPolicyAlgorithm):
+            # SAC's replay buffer is part of its state: a resume without it starts from empty.
+            self.agent.save_replay_buffer(tmp / "replay_buffer.pkl")
         if isinstance(self.train_env, VecNormalize):
             self.train_env.save(str(tmp / "vecnormalize.pkl"))
         if self.model is not None:
@@ -570,6 +611,8 @@ class Run:
         self.agent = algo_class(self.cfg.algo).load(
             ckpt / "policy.zip", env=self.train_env, device="cpu", tensorboard_log=tb
         )
+        if (ckpt / "replay_buffer.pkl").exists() and isinstance(self.agent, OffPolicyAlgorithm):
+            self.agent.load_replay_buffer(ckpt / "replay_buffer.pkl")
         self._drop_curve_rows_after(state["env_steps"])
         return True
 
@@ -589,7 +632,8 @@ class Run:
     # -- the labelling server (human teacher) -------------------------------------------------
 
     def _start_server(self) -> None:
-        if not (self.learned and self.cfg.teacher == "human"):
+        """The labelling page in this process (``--sync``; async runs it as a worker)."""
+        if not (self.learned and self.cfg.teacher == "human") or self.async_mode:
             return
         from rlhp.web.server import LabelServer
 

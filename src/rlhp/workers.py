@@ -28,6 +28,7 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -49,8 +50,26 @@ REFRESH_SECONDS = 20.0
 # New labels are fitted at most this often, leaving most of a core to the policy.
 MIN_FIT_INTERVAL = 2.0
 MAX_RESTARTS = 3
+# Where the server worker says which port it listens on.
+SERVER_PORT_KEY = "server_port"
 WORKER_NICENESS = 10
 PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+
+
+def worker_cpus() -> set[int] | None:
+    """The CPUs the workers may use: all of this process's but one, which is left to the policy.
+
+    The policy process itself is not pinned (it may share a machine with other runs); with the
+    workers kept off one CPU, the scheduler keeps the policy there, alone, however busy asking
+    and fitting get. ``None`` (no restriction) where there is only one CPU, off Linux, or with
+    ``RLHP_PIN_CPUS=0``.
+    """
+    if os.environ.get("RLHP_PIN_CPUS", "1") == "0" or not hasattr(os, "sched_getaffinity"):
+        return None
+    cpus = os.sched_getaffinity(0)
+    if len(cpus) < 2:
+        return None
+    return cpus - {min(cpus)}
 
 
 class WorkerDied(RlhpError):
@@ -86,7 +105,9 @@ class ModelFollower:
         return True
 
 
-def _labeller(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[], bool]) -> None:
+def _labeller(
+    run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[], bool], **_: Any
+) -> None:
     store = Store(run_dir, create=False)
     schedule = LabelSchedule(cfg.labels, cfg.steps, cfg.initial_label_fraction, preset.label_rate_c)
     follower = ModelFollower(store, new_model(cfg, preset), run_dir / "models")
@@ -115,7 +136,9 @@ def _labeller(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable
         time.sleep(POLL_SECONDS)
 
 
-def _fitter(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[], bool]) -> None:
+def _fitter(
+    run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[], bool], **_: Any
+) -> None:
     store = Store(run_dir, create=False)
     model = new_model(cfg, preset)
     latest = store.latest_model()
@@ -141,7 +164,29 @@ def _fitter(run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[
         time.sleep(POLL_SECONDS)
 
 
-WORKERS = {"labeller": _labeller, "fitter": _fitter}
+def _server(
+    run_dir: Path,
+    cfg: TrainConfig,
+    preset: EnvPreset,
+    stop: Callable[[], bool],
+    host: str = "127.0.0.1",
+    port: int = 0,
+    token: str | None = None,
+) -> None:
+    """The labelling page (a human teacher): its clip rendering stays off the policy's core."""
+    from rlhp.web.server import LabelServer
+
+    server = LabelServer(run_dir, host=host, port=port, token=token).start()
+    try:
+        with Store(run_dir, create=False) as store:
+            store.set_meta(SERVER_PORT_KEY, server.port)
+        while not stop():
+            time.sleep(POLL_SECONDS)
+    finally:
+        server.stop()
+
+
+WORKERS = {"labeller": _labeller, "fitter": _fitter, "server": _server}
 
 
 def _die_with_parent(parent: int) -> None:
@@ -154,13 +199,22 @@ def _die_with_parent(parent: int) -> None:
 
 
 def _entry(
-    name: str, run_dir: str, cfg_dict: dict, preset: EnvPreset, stop_event, parent: int
+    name: str,
+    run_dir: str,
+    cfg_dict: dict,
+    preset: EnvPreset,
+    stop_event,
+    parent: int,
+    cpus: set[int] | None,
+    kwargs: dict[str, Any],
 ) -> None:
     """A worker process: runs ``WORKERS[name]`` until told to stop or orphaned."""
     _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # The policy sets the pace of the whole run: where cores are short, it goes first.
     os.nice(WORKER_NICENESS)
+    if cpus:
+        os.sched_setaffinity(0, cpus)
     torch.set_num_threads(1)
     log = Path(run_dir) / "logs" / f"{name}.log"
     log.parent.mkdir(exist_ok=True)
@@ -169,7 +223,7 @@ def _entry(
         return stop_event.is_set() or os.getppid() != parent
 
     try:
-        WORKERS[name](Path(run_dir), TrainConfig.from_dict(cfg_dict), preset, stop)
+        WORKERS[name](Path(run_dir), TrainConfig.from_dict(cfg_dict), preset, stop, **kwargs)
     except BaseException:
         log.write_text(traceback.format_exc())
         raise SystemExit(1) from None
@@ -179,9 +233,17 @@ class Workers:
     """Starts, watches and stops the worker processes of one run."""
 
     def __init__(
-        self, run_dir: Path, cfg: TrainConfig, preset: EnvPreset, names=("labeller", "fitter")
+        self,
+        run_dir: Path,
+        cfg: TrainConfig,
+        preset: EnvPreset,
+        names=("labeller", "fitter"),
+        kwargs: dict[str, dict[str, Any]] | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
+        # Keyword arguments per worker (the server's host, port and token); a restart gets the
+        # same ones, so a restarted server comes back at the address people were given.
+        self.kwargs = kwargs or {}
         self.cfg = cfg
         self.preset = preset
         self.names = tuple(names)
@@ -189,6 +251,7 @@ class Workers:
         self._stop = self._ctx.Event()
         self._procs: dict[str, mp.process.BaseProcess] = {}
         self.restarts = dict.fromkeys(self.names, 0)
+        self.cpus = worker_cpus()
 
     def _spawn(self, name: str) -> None:
         proc = self._ctx.Process(
@@ -201,6 +264,8 @@ class Workers:
                 self.preset,
                 self._stop,
                 os.getpid(),
+                self.cpus,
+                self.kwargs.get(name, {}),
             ),
             daemon=True,
         )

@@ -113,6 +113,12 @@ class _HTTPServer6(_HTTPServer):
     address_family = socket.AF_INET6
 
 
+def page_url(host: str, port: int, token: str) -> str:
+    """The labelling page's address, token included."""
+    bracketed = f"[{host}]" if ":" in host else host
+    return f"http://{bracketed}:{port}/?token={quote(token)}"
+
+
 class LabelServer:
     """Serve the labelling page and API of one run directory, in a background thread.
 
@@ -190,7 +196,7 @@ class LabelServer:
     @property
     def url(self) -> str:
         """The page's address, token included: what a labeller opens."""
-        return f"{self.base_url}/?token={quote(self.token)}"
+        return page_url(self.host, self.port, self.token)
 
     def start(self) -> LabelServer:
         """Serve in background threads; returns ``self``."""
