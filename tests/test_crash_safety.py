@@ -113,27 +113,6 @@ def test_a_worker_killed_by_a_signal_is_restarted(tmp_path, worker):
     # Spawned in the order labeller, fitter.
     victim = sorted(workers, key=lambda p: p.create_time())[0 if worker == "labeller" else 1]
     victim.send_signal(signal.SIGKILL)
-    if len(os.sched_getaffinity(0)) >= 2:
-        # The workers keep off one CPU, left to the policy; a restarted worker stays off it too.
-        survivor = next(p for p in workers if p.pid != victim.pid)
-        policy = set(psutil.Process(proc.pid).cpu_affinity()) - set(survivor.cpu_affinity())
-        assert len(policy) == 1
-        deadline, checked = time.time() + 60, []
-        # (A new worker runs on all its parent's CPUs until its entry point moves it, a moment.)
-        while time.time() < deadline and not (
-            len(checked) == 2 and all(not cpus & policy for _, cpus in checked)
-        ):
-            checked = []
-            for p in family(proc)[1:]:
-                try:
-                    if p.pid != victim.pid and "spawn_main" in " ".join(p.cmdline()):
-                        checked.append((p.pid, set(p.cpu_affinity())))
-                except psutil.Error:  # a zombie, or gone
-                    pass
-            time.sleep(0.2)
-        assert len(checked) == 2 and survivor.pid in dict(checked), checked
-        for _, cpus in checked:
-            assert cpus and not cpus & policy, (policy, cpus)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err[-2000:]
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -179,3 +158,40 @@ def test_ctrl_c_checkpoints_and_exits(tmp_path):
     assert_all_gone(workers)
     summary = finish(run_dir)
     assert summary["env_steps"] <= STEPS
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
+def test_workers_keep_off_the_policys_cpu_even_after_a_restart(tmp_path):
+    from rlhp.config import TrainConfig
+    from rlhp.presets import get_preset
+    from rlhp.workers import Workers
+
+    Store(tmp_path).close()  # an empty run: the workers wait for the policy's first segments
+    cfg = TrainConfig(env_id="Pendulum-v1", steps=STEPS, labels=LABELS, run_dir=str(tmp_path))
+    workers = Workers(tmp_path, cfg, get_preset("Pendulum-v1"))
+    mine = set(os.sched_getaffinity(0))
+    assert workers.cpus and len(mine - workers.cpus) == 1  # one CPU left to the policy
+
+    def settled(name: str, timeout: float = 120) -> psutil.Process:
+        """The worker once its entry point has moved it (it starts on all its parent's CPUs)."""
+        proc = psutil.Process(workers._procs[name].pid)
+        deadline = time.time() + timeout
+        while set(proc.cpu_affinity()) != workers.cpus:
+            assert time.time() < deadline, f"{name} is on CPUs {proc.cpu_affinity()}"
+            time.sleep(0.1)
+        return proc
+
+    workers.start()
+    try:
+        for name in ("labeller", "fitter"):
+            settled(name)
+        old = settled("fitter")
+        old.send_signal(signal.SIGKILL)
+        workers._procs["fitter"].join(30)  # (reaped by multiprocessing, which wants its code)
+        workers.check()  # restarts the worker killed by a signal
+        assert workers.restarts["fitter"] == 1
+        new = settled("fitter")
+        assert new.pid != old.pid
+        assert set(psutil.Process().cpu_affinity()) == mine  # the caller is never pinned
+    finally:
+        workers.stop()
