@@ -295,7 +295,8 @@ class Run:
                         f"the labelling server did not start in {SERVER_START_SECONDS:.0f} s"
                     )
                 time.sleep(0.1)
-            kwargs["server"]["port"] = int(port)  # a restart comes back at the same address
+            # A restarted server comes back at the address people were given.
+            self.workers.kwargs["server"]["port"] = int(port)
             tqdm.write(f"labelling page: {page_url(self.host, int(port), token)}")
 
     def after_step(self) -> bool:

@@ -113,10 +113,15 @@ class _HTTPServer6(_HTTPServer):
     address_family = socket.AF_INET6
 
 
+def server_url(host: str, port: int) -> str:
+    """``http://HOST:PORT``, an IPv6 host in brackets."""
+    bracketed = f"[{host}]" if ":" in host else host
+    return f"http://{bracketed}:{port}"
+
+
 def page_url(host: str, port: int, token: str) -> str:
     """The labelling page's address, token included."""
-    bracketed = f"[{host}]" if ":" in host else host
-    return f"http://{bracketed}:{port}/?token={quote(token)}"
+    return f"{server_url(host, port)}/?token={quote(token)}"
 
 
 class LabelServer:
@@ -190,8 +195,7 @@ class LabelServer:
 
     @property
     def base_url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}"
+        return server_url(self.host, self.port)
 
     @property
     def url(self) -> str:
