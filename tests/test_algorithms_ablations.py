@@ -96,3 +96,15 @@ def test_a_resumed_sac_run_gets_its_replay_buffer_back(tmp_path):
         assert buffer.size() * n_envs == run.agent.num_timesteps - n_envs
     finally:
         run.store.close()
+
+
+@pytest.mark.parametrize(
+    ("algo", "n_envs", "expected"),
+    [("ppo", None, 4), ("trpo", None, 2), ("sac", None, 1), ("a2c", None, 1), ("sac", 3, 3)],
+)
+def test_each_algorithm_runs_as_many_envs_as_its_tuned_values(tmp_path, algo, n_envs, expected):
+    from rlhp.training import plan_run
+
+    cfg = TrainConfig(env_id="Swimmer-v5", steps=STEPS, algo=algo, n_envs=n_envs,
+                      run_dir=str(tmp_path / "run"))  # fmt: skip
+    assert plan_run(cfg, resume=False).preset.n_envs == expected

@@ -160,3 +160,20 @@ def test_prune_keeps_recent_and_queried_segments(tmp_path):
     store.prune_segments(keep_recent=3)
     kept = {s.id for s in store.recent_segments(100)}
     assert kept == {ids[0], ids[1], *ids[-3:]}
+
+
+def test_mujoco_deprecation_warning_is_shown_once_per_process_and_others_pass():
+    import subprocess
+    import sys
+
+    code = (
+        "from rlhp.presets import get_preset\n"
+        "from rlhp.envs import _mujoco_warning\n"
+        "for _ in range(3): get_preset('HalfCheetah-v5').make_env().close()\n"
+        "get_preset('Hopper-v5').make_env().close()\n"
+        "_mujoco_warning('some other warning')\n"
+    )
+    err = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stderr  # fmt: skip
+    assert err.count("'settotalmass' is deprecated") == 1
+    assert "WARNING: some other warning" in err

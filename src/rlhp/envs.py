@@ -10,11 +10,41 @@
 
 from __future__ import annotations
 
+import sys
 import warnings
 from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
+
+# Gymnasium's v5 MuJoCo models still set ``<compiler settotalmass=...>``, which MuJoCo 4 reports as
+# deprecated every time such a model is compiled, i.e. for every env made. rlhp makes many
+# (evaluations, clip rendering), so these are shown once per process; every other MuJoCo warning
+# is printed as MuJoCo prints it.
+_ONCE_PER_PROCESS = ("compiler attribute 'settotalmass' is deprecated",)
+_shown: set[str] = set()
+
+
+def _mujoco_warning(message: str) -> None:
+    for prefix in _ONCE_PER_PROCESS:
+        if message.startswith(prefix):
+            if prefix in _shown:
+                return
+            _shown.add(prefix)
+    sys.stderr.write(f"WARNING: {message}\n")
+
+
+def quiet_repeated_mujoco_warnings() -> None:
+    """Show MuJoCo's known per-model deprecation warning once per process (idempotent).
+
+    Leaves a warning handler that someone else installed in place.
+    """
+    try:
+        import mujoco
+    except ImportError:  # no MuJoCo, no MuJoCo warnings
+        return
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_mujoco_warning)
 
 
 def physics_state(env: gym.Env) -> np.ndarray | None:

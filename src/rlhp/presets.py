@@ -17,7 +17,7 @@ from typing import Any, Literal
 
 import gymnasium as gym
 
-from rlhp.envs import FixedHorizon, TrueReward
+from rlhp.envs import FixedHorizon, TrueReward, quiet_repeated_mujoco_warnings
 from rlhp.errors import RlhpError
 
 # Paper A.1: segments of 1.5 s of simulated time, "which varies from 15 to 60 timesteps".
@@ -48,12 +48,16 @@ class EnvPreset:
     label_rate_c: float = MUJOCO_LABEL_RATE_C
     reward_std: float = 1.0
     n_envs: int = 1
+    # Environments per algorithm where an algorithm's tuned values use another number than
+    # ``n_envs`` (e.g. the zoo's TRPO runs 2 on MuJoCo, its SAC and A2C 1); ``--n-envs`` wins.
+    algo_n_envs: dict[str, int] = field(default_factory=dict)
     normalize: bool = True
     instructions: str = "Look at the clips and select the one in which better things happen."
     algo_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """One environment with the fixed horizon and the true reward recorded in ``info``."""
+        quiet_repeated_mujoco_warnings()
         env = gym.make(
             self.env_id,
             max_episode_steps=self.horizon,
@@ -66,6 +70,11 @@ class EnvPreset:
     def with_overrides(self, **changes: Any) -> EnvPreset:
         return replace(self, **changes)
 
+    def for_algo(self, algo: str) -> EnvPreset:
+        """This preset with the number of environments the algorithm's tuned values use."""
+        n = self.algo_n_envs.get(algo)
+        return self if n is None or n == self.n_envs else replace(self, n_envs=n)
+
 
 def _segment_steps(dt: float) -> int:
     lo, hi = SEGMENT_STEPS_RANGE
@@ -74,7 +83,7 @@ def _segment_steps(dt: float) -> int:
 
 # rl-baselines3-zoo's values for the other algorithms on the MuJoCo tasks it lists
 # (hyperparams/trpo.yml "Mujoco Envs", sac.yml and a2c.yml "Mujoco Envs": HalfCheetah, Hopper,
-# Walker2d, Ant, Swimmer; the zoo's n_envs is left to the preset). Swimmer's gamma is 0.9999.
+# Walker2d, Ant, Swimmer). Swimmer's gamma is 0.9999. Their n_envs: TRPO 2, SAC and A2C 1.
 _ZOO_TRPO_MUJOCO = {
     "batch_size": 128,
     "n_steps": 1024,
@@ -86,6 +95,7 @@ _ZOO_TRPO_MUJOCO = {
     "n_critic_updates": 20,
     "learning_rate": 1e-3,
 }
+_ZOO_N_ENVS = {"trpo": 2, "sac": 1, "a2c": 1}
 _ZOO_OTHERS = {
     "HalfCheetah-v5": {"trpo": {**_ZOO_TRPO_MUJOCO, "target_kl": 0.04}},
     "Hopper-v5": {"trpo": _ZOO_TRPO_MUJOCO},
@@ -108,6 +118,7 @@ def _mujoco(env_id: str, dt: float, ppo: dict[str, Any], **kw: Any) -> EnvPreset
         algos = {"ppo": ppo, "trpo": {"gamma": 0.995, "gae_lambda": 0.97}}
     else:
         algos = {"ppo": ppo, "sac": {"learning_starts": 10_000}, **zoo}
+        kw.setdefault("algo_n_envs", dict(_ZOO_N_ENVS))
     return EnvPreset(env_id=env_id, algo_kwargs=algos, **kw)
 
 

@@ -103,7 +103,7 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
         raise RlhpError(
             f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir"
         )
-    preset = get_preset(cfg.env_id)
+    preset = get_preset(cfg.env_id).for_algo(cfg.algo)
     overrides: dict[str, Any] = {}
     if cfg.n_envs is not None:
         overrides["n_envs"] = cfg.n_envs
