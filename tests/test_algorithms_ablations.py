@@ -108,3 +108,27 @@ def test_each_algorithm_runs_as_many_envs_as_its_tuned_values(tmp_path, algo, n_
     cfg = TrainConfig(env_id="Swimmer-v5", steps=STEPS, algo=algo, n_envs=n_envs,
                       run_dir=str(tmp_path / "run"))  # fmt: skip
     assert plan_run(cfg, resume=False).preset.n_envs == expected
+
+
+def test_the_reward_changes_only_between_rollouts(tmp_path):
+    """An on-policy rollout's advantages come from one reward model, however often it refits."""
+    from rlhp.training import Run, plan_run
+
+    # A2C on Pendulum: 4 envs × 5 steps = 20-step rollouts; a refit is due every 16 steps.
+    run = Run(plan_run(tiny(tmp_path, algo="a2c", round_every=16), resume=False))
+    seen: list[tuple[int, int]] = []  # (env steps before the step, reward-model fits)
+
+    def recording_reward(obs, actions):
+        if run.state["initial_done"]:  # RL's steps, not the random policy's before them
+            seen.append((run.reward_env.env_steps, run.model.fits))
+        return run.model.predict(obs, actions)
+
+    run.reward_env.set_reward_fn(recording_reward)
+    run.execute()
+    start = seen[0][0]
+    versions: dict[int, set[int]] = {}
+    for steps, fits in seen:
+        versions.setdefault((steps - start) // 20, set()).add(fits)
+    assert start > 0 and len(versions) == (STEPS - start) // 20
+    assert all(len(v) == 1 for v in versions.values()), versions
+    assert len({fits for _, fits in seen}) > 10  # it did refit, many times

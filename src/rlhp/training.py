@@ -140,6 +140,9 @@ class _Hook(BaseCallback):
         super().__init__()
         self.run = run
 
+    def _on_rollout_start(self) -> None:
+        self.run.before_rollout()
+
     def _on_step(self) -> bool:
         return self.run.after_step()
 
@@ -299,15 +302,23 @@ class Run:
             self.workers.kwargs["server"]["port"] = int(port)
             tqdm.write(f"labelling page: {page_url(self.host, int(port), token)}")
 
+    def before_rollout(self) -> None:
+        """r̂ changes only here, between rollouts: PPO, A2C and TRPO compute a rollout's
+        advantages from its rewards, which must all come from one reward model. (SAC starts a
+        "rollout" every step, so it takes each new version at once.)"""
+        if not self.learned or not self.state["initial_done"]:
+            return
+        if self.async_mode:
+            self.follower.refresh()
+        elif self.reward_env.env_steps >= self.state["next_round"]:
+            self._round()
+
     def after_step(self) -> bool:
         steps = self.reward_env.env_steps
         self.state["env_steps"] = steps
         self.pbar.n = steps
-        if self.async_mode:
-            if steps % SYNC_EVERY < self.preset.n_envs:
-                self._handover()
-        elif self.learned and steps >= self.state["next_round"]:
-            self._round()
+        if self.async_mode and steps % SYNC_EVERY < self.preset.n_envs:
+            self._handover()
         final_step = steps + self.preset.n_envs > self.cfg.steps
         if steps >= self.state["next_eval"] and not final_step:  # the final one comes after
             self._evaluate(self.cfg.eval_episodes)
@@ -340,6 +351,7 @@ class Run:
             # RL starts once the reward model is pre-trained on the first labels. The policy has
             # nothing else to do meanwhile, so this process does the pre-training itself.
             # (A resumed run may have its first version already.)
+            self.follower.refresh()
             self._wait_for_labels(self.schedule.initial, poll=0.2, done=self.follower.refresh)
             if self.follower.version == 0:
                 info = self.fitter.fit_and_publish(self.cfg.fit.pretrain_epochs)
@@ -383,11 +395,11 @@ class Run:
             self._segments.clear()
 
     def _handover(self) -> None:
-        """Asynchronous mode: publish segments and progress, take the newest reward version."""
+        """Asynchronous mode: publish segments and progress (new reward versions are taken in
+        :meth:`before_rollout`)."""
         self._flush_segments()
         steps = self.reward_env.env_steps
         self.store.set_meta("env_steps", steps)
-        self.follower.refresh()
         self.workers.check()
         lag = self.cfg.max_label_lag
         if lag is not None and self.state["initial_done"]:
