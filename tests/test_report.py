@@ -76,6 +76,16 @@ def test_normalised_score_by_hand(tmp_path: Path) -> None:
     assert all(p.exists() and p.stat().st_size > 1000 for p in result.figures)
 
 
+def test_a_peer_measured_on_another_task_version_does_not_move_the_scale(tmp_path: Path) -> None:
+    # The baseline measured R_random = 10 on its task; a peer on another version saw 110.
+    write_run(tmp_path, "t0", [(0, 10.0), (100, 110.0)], reward="true", labels_budget=0)
+    write_run(tmp_path, "f0", [(0, 10.0), (100, 60.0)])
+    write_run(tmp_path, "p0", [(0, 10.0), (100, 35.0)], variant="imitation", random_return=110.0)
+    rows = {r["variant"]: r for r in make_report([tmp_path], tmp_path / "r").rows}
+    assert rows["full"]["normalised_score_mean"] == pytest.approx(0.5)
+    assert rows["imitation"]["normalised_score_mean"] == pytest.approx(0.25)
+
+
 def test_no_baseline_means_no_score(tmp_path: Path) -> None:
     write_run(tmp_path, "f0", [(0, 1.0), (100, 60.0)])
     row = make_report([tmp_path], tmp_path / "r").rows[0]

@@ -7,7 +7,9 @@ budget) and by *line* (variant and label budget); seeds are the repeats inside a
 The score the table reports is the paper's comparison in one number per run:
 ``(R − R_random) / (R_true − R_random)``, where ``R`` is the run's final true return,
 ``R_random`` the return of a random policy on the task and ``R_true`` the mean final return of
-the true-reward baseline runs of the same task and step budget. 1.0 means "as good as RL on the
+the true-reward baseline runs of the same task and step budget. Both come from the baseline's
+runs (their ``random_return``), so that a peer run measured on another version of the task (the
+imitation library runs the ``-v4`` MuJoCo tasks) does not move everyone else's scale. 1.0 means "as good as RL on the
 true reward", 0.0 "as good as acting at random".
 """
 
@@ -180,6 +182,13 @@ def group_runs(runs: Sequence[Run]) -> list[Group]:
     return sorted(groups.values(), key=order)
 
 
+def _random_return(runs: Sequence[Run]) -> float:
+    """The random policy's return on a task: as the true-reward baseline measured it, else as
+    all runs of the task did."""
+    baseline = [r for r in runs if r.variant == TRUE_VARIANT]
+    return _mean(r.summary.get("random_return") for r in (baseline or runs))
+
+
 def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
     """One row per group with the normalised score and costs (see the module docstring)."""
     random_return: dict[tuple[str, int], float] = {}
@@ -190,7 +199,7 @@ def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
         if g.variant == TRUE_VARIANT:
             true_return[g.task] = _mean(r.summary.get("true_return") for r in g.runs)
     for task, runs in by_task.items():
-        random_return[task] = _mean(r.summary.get("random_return") for r in runs)
+        random_return[task] = _random_return(runs)
     rows = []
     for g in groups:
         returns = [_num(r.summary.get("true_return")) for r in g.runs]
@@ -305,7 +314,7 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
             ax.plot(steps, mean, label=f"{g.line} (n={len(g.runs)})", **style)
             if len(g.runs) > 1:
                 ax.fill_between(steps, mean - std, mean + std, color=colours[g.line], alpha=0.18)
-        random = _mean(r.summary.get("random_return") for g in task_groups for r in g.runs)
+        random = _random_return([r for g in task_groups for r in g.runs])
         if math.isfinite(random):
             ax.axhline(random, color="grey", ls=":", lw=1, label="random policy")
         ax.set_title(f"{task[0]} ({task[1]:,} steps)", fontsize=10)
