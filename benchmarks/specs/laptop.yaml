@@ -6,9 +6,10 @@
 #   learned reward:  +166 s (Swimmer) and +193 s (HalfCheetah) per 50k steps with 700 labels.
 # If that extra is a fixed reward-fitting cost, the grid takes ~1.7 h at the pilot's speed; if it
 # grows with the steps (~3.5 ms/step), ~2.6 h. An idle machine is faster than the pilot's.
+# Measured (2026-12-14, docs/results.md): 121 min of cell time, about 1 h two cells at a time.
 #   rlhp sweep benchmarks/specs/laptop.yaml --out runs/laptop && rlhp report runs/laptop
 name: laptop
-description: 3 cheap MuJoCo tasks, 700 labels vs true reward, 3 seeds; ~2 h on 2 cores
+description: 3 cheap MuJoCo tasks, 700 labels vs true reward, 3 seeds; ~1 h on 2 cores
 envs:
   Swimmer-v5: {steps: 300000}
   HalfCheetah-v5: {steps: 250000}
