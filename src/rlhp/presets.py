@@ -70,11 +70,6 @@ class EnvPreset:
     def with_overrides(self, **changes: Any) -> EnvPreset:
         return replace(self, **changes)
 
-    def for_algo(self, algo: str) -> EnvPreset:
-        """This preset with the number of environments the algorithm's tuned values use."""
-        n = self.algo_n_envs.get(algo)
-        return self if n is None or n == self.n_envs else replace(self, n_envs=n)
-
 
 def _segment_steps(dt: float) -> int:
     lo, hi = SEGMENT_STEPS_RANGE

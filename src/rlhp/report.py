@@ -9,8 +9,8 @@ The score the table reports is the paper's comparison in one number per run:
 ``R_random`` the return of a random policy on the task and ``R_true`` the mean final return of
 the true-reward baseline runs of the same task and step budget. Both come from the baseline's
 runs (their ``random_return``), so that a peer run measured on another version of the task (the
-imitation library runs the ``-v4`` MuJoCo tasks) does not move everyone else's scale. 1.0 means "as good as RL on the
-true reward", 0.0 "as good as acting at random".
+imitation library runs the ``-v4`` MuJoCo tasks) does not move everyone else's scale. 1.0 means
+"as good as RL on the true reward", 0.0 "as good as acting at random".
 """
 
 from __future__ import annotations

@@ -103,10 +103,11 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
         raise RlhpError(
             f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir"
         )
-    preset = get_preset(cfg.env_id).for_algo(cfg.algo)
+    preset = get_preset(cfg.env_id)
     overrides: dict[str, Any] = {}
-    if cfg.n_envs is not None:
-        overrides["n_envs"] = cfg.n_envs
+    n_envs = cfg.n_envs if cfg.n_envs is not None else preset.algo_n_envs.get(cfg.algo)
+    if n_envs is not None:
+        overrides["n_envs"] = n_envs
     if cfg.segment_steps is not None:
         overrides["segment_steps"] = cfg.segment_steps
     if cfg.label_rate_c is not None:
