@@ -102,8 +102,6 @@ def build_job(args: argparse.Namespace) -> dict[str, Any]:
         "peer_env_id": peer_env_id(args.env),
         "env_kwargs": preset.env_kwargs,
         "horizon": preset.horizon,
-        "on_termination": preset.on_termination,
-        "termination_penalty": preset.termination_penalty,
         "action_penalty": preset.action_penalty,
         "healthy_reward_on_termination": V4_HEALTHY_REWARD_ON_TERMINATION.get(args.env, 0.0),
         "segment_steps": args.segment_steps or preset.segment_steps,
@@ -173,9 +171,6 @@ def work(job_path: str) -> int:
             reward = float(reward) + job["action_penalty"] * float(np.sum(np.square(action)))
             if terminated:
                 reward -= job["healthy_reward_on_termination"]
-            if terminated and job["on_termination"] == "reset":
-                obs, _ = self.env.reset()
-                reward += job["termination_penalty"]
             return obs, reward, False, self._t >= horizon, info
 
     def make_env() -> gym.Env:

@@ -6,4 +6,5 @@ scripts/install.sh test
 . .venv/bin/activate
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 ruff check src tests benchmarks
+mypy
 python -m pytest -q "$@"

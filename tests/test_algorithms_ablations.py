@@ -119,7 +119,7 @@ def test_the_reward_changes_only_between_rollouts(tmp_path):
     seen: list[tuple[int, int]] = []  # (env steps before the step, reward-model fits)
 
     def recording_reward(obs, actions):
-        if run.state["initial_done"]:  # RL's steps, not the random policy's before them
+        if run.state.initial_done:  # RL's steps, not the random policy's before them
             seen.append((run.reward_env.env_steps, run.model.fits))
         return run.model.predict(obs, actions)
 

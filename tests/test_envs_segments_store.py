@@ -3,9 +3,18 @@ import pytest
 
 from rlhp.envs import physics_state, set_physics_state
 from rlhp.errors import RlhpError
+from rlhp.feedback import Judgement
 from rlhp.presets import PRESETS, get_preset
 from rlhp.segments import Segment, SegmentCutter
-from rlhp.store import SCHEMA_VERSION, LabelRejected, Store
+from rlhp.store import (
+    SCHEMA_VERSION,
+    AlreadyAnswered,
+    InvalidJudgement,
+    LabelRejected,
+    NotLeased,
+    Store,
+    UnknownQuery,
+)
 
 
 @pytest.mark.parametrize("env_id", ["Hopper-v5", "InvertedPendulum-v5", "CartPole-v1"])
@@ -109,7 +118,7 @@ def test_store_survives_a_reopen(tmp_path):
     store = Store(tmp_path)
     ids = store.add_segments([_segment(1.0), _segment(2.0)])
     (q,) = store.add_queries([(ids[0], ids[1])], [0.5], "disagreement", env_step=10)
-    store.add_label(q, "right", "alice")
+    store.add_label(q, Judgement.from_answer("right"), "alice")
     store.set_meta("env_id", "HalfCheetah-v5")
     store.close()
 
@@ -117,11 +126,12 @@ def test_store_survives_a_reopen(tmp_path):
     assert again.schema_version == SCHEMA_VERSION
     assert again.get_meta("env_id") == "HalfCheetah-v5"
     (label,) = again.labels()
-    assert (label.judgement, label.labeller, label.left_id, label.right_id) == (
+    assert (label.judgement.answer, label.labeller, label.left_id, label.right_id) == (
         "right",
         "alice",
         *ids,
     )
+    assert label.segment_ids == tuple(ids) and again.get_query(q).segment_ids == tuple(ids)
     left, right = again.get_segments([label.left_id, label.right_id])
     assert left.true_return == pytest.approx(4.0) and right.true_return == pytest.approx(8.0)
     assert again.get_query(q).status == "answered"
@@ -139,27 +149,66 @@ def test_labels_are_validated(tmp_path):
     store = Store(tmp_path)
     ids = store.add_segments([_segment(), _segment()])
     (q,) = store.add_queries([(ids[0], ids[1])], None, "random", 0)
-    with pytest.raises(LabelRejected) as e:
-        store.add_label(999, "left", "a")
-    assert e.value.status == 404
-    with pytest.raises(LabelRejected):
-        store.add_label(q, "sideways", "a")
-    first = store.add_label(q, "left", "a")
-    assert store.add_label(q, "left", "a").id == first.id  # the same answer twice is harmless
-    with pytest.raises(LabelRejected):
-        store.add_label(q, "right", "a")
-    with pytest.raises(LabelRejected):
-        store.add_label(q, "right", "b")  # already answered
+    left, right = Judgement.from_answer("left"), Judgement.from_answer("right")
+    with pytest.raises(UnknownQuery, match="unknown query 999"):
+        store.add_label(999, left, "a")
+    with pytest.raises(InvalidJudgement, match="shows 2 segments"):
+        store.add_label(q, Judgement.ranking([[0], [1], [2]], n=3), "a")
+    with pytest.raises(TypeError, match="from_answer"):
+        store.add_label(q, "left", "a")  # type: ignore[arg-type]
+    with pytest.raises(NotLeased):
+        store.add_label(q, left, "a", require_lease=True)
+    first = store.add_label(q, left, "a")
+    assert store.add_label(q, left, "a").id == first.id  # the same answer twice is harmless
+    with pytest.raises(AlreadyAnswered, match="already answered 'left' by a"):
+        store.add_label(q, right, "a")
+    with pytest.raises(AlreadyAnswered, match="is already answered"):
+        store.add_label(q, right, "b")
     assert store.count_labels() == 1
+    for kind in (UnknownQuery, InvalidJudgement, AlreadyAnswered, NotLeased):
+        assert issubclass(kind, LabelRejected) and issubclass(kind, RlhpError)
+        assert not hasattr(kind("x"), "status")  # the store speaks in domain errors, not HTTP
+
+
+def test_queries_over_more_segments_keep_their_order_and_rankings(tmp_path):
+    store = Store(tmp_path)
+    ids = store.add_segments([_segment(float(i)) for i in range(5)])
+    four = [ids[3], ids[0], ids[4], ids[1]]
+    pair, ranked = store.add_queries([ids[:2], four], [0.1, 0.2], "random", 7, answers_wanted=2)
+    assert store.get_query(ranked).segment_ids == tuple(four)
+    with pytest.raises(ValueError, match="two-clip"):
+        _ = store.get_query(ranked).left_id
+    with pytest.raises(ValueError, match="at least 2"):
+        store.add_queries([[ids[0]]], None, "random", 0)
+    ranking = Judgement.ranking([[2], [0, 3], [1]], n=4)
+    store.add_label(ranked, ranking, "ann")
+    assert (
+        store.add_label(ranked, Judgement.ranking([[2], [3, 0], [1]], n=4), "ann").judgement
+        == ranking
+    )
+    store.add_label(pair, Judgement.cannot_tell(), "ann")
+    store.close()
+    again = Store(tmp_path, create=False)
+    labels = again.labels()
+    assert [(b.query_id, b.segment_ids, b.judgement) for b in labels] == [
+        (ranked, tuple(four), ranking),
+        (pair, tuple(ids[:2]), Judgement.cannot_tell()),
+    ]
+    assert [b.query_id for b in again.labels(after_id=labels[0].id)] == [pair]
+    assert [q.id for q in again.pending_queries()] == [pair, ranked]  # each wants 2 answers
+    # A labeller is leased only queries of the size asked for (the page shows two clips).
+    assert again.lease_query("bob", 60, n_segments=4).id == ranked
+    assert again.lease_query("cat", 60, n_segments=3) is None
+    assert again.lease_query("cat", 60).id == pair
 
 
 def test_prune_keeps_recent_and_queried_segments(tmp_path):
     store = Store(tmp_path)
     ids = store.add_segments([_segment(float(i)) for i in range(10)])
-    store.add_queries([(ids[0], ids[1])], None, "random", 0)
-    store.prune_segments(keep_recent=3)
+    store.add_queries([(ids[0], ids[1]), (ids[2], ids[5], ids[3])], None, "random", 0)
+    assert store.prune_segments(keep_recent=3) == 2  # ids[4] and ids[6]
     kept = {s.id for s in store.recent_segments(100)}
-    assert kept == {ids[0], ids[1], *ids[-3:]}
+    assert kept == {ids[0], ids[1], ids[2], ids[3], ids[5], *ids[-3:]}
 
 
 def test_mujoco_deprecation_warning_is_shown_once_per_process_and_others_pass():

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from rlhp.config import RewardFitConfig
-from rlhp.reward_model import AdaptiveL2, PreferenceData, RewardModel, preference_loss
+from rlhp.reward import AdaptiveL2, PreferenceData, make_reward_model, preference_loss
 from rlhp.segments import Segment
 
 
@@ -51,7 +51,7 @@ def _model(k=3, **kw):
     cfg = RewardFitConfig(ensemble_size=k, **kw)
     obs_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
     act_space = gym.spaces.Box(-1, 1, (1,), np.float32)
-    return RewardModel(obs_space, act_space, cfg, seed=0)
+    return make_reward_model(obs_space, act_space, cfg, seed=0)
 
 
 def test_ensemble_learns_the_preferences_and_generalises():
@@ -60,7 +60,7 @@ def test_ensemble_learns_the_preferences_and_generalises():
     pairs = []
     for q in range(300):
         a, b = segs[2 * q], segs[2 * q + 1]
-        pairs.append((a, b, "left" if a.true_return > b.true_return else "right", q + 1))
+        pairs.append((a, b, 1.0 if a.true_return > b.true_return else 0.0, q + 1))
     data = PreferenceData.build(pairs, val_fraction=1 / math.e)
     assert 0.25 < data.is_val.mean() < 0.5
     model = _model()
@@ -89,7 +89,7 @@ def test_predict_is_one_batch_for_all_members_and_normalised():
 def test_validation_split_is_stable_across_builds():
     rng = np.random.default_rng(2)
     segs = _segments(rng, 40)
-    pairs = [(segs[i], segs[i + 1], "left", i + 7) for i in range(0, 40, 2)]
+    pairs = [(segs[i], segs[i + 1], 1.0, i + 7) for i in range(0, 40, 2)]
     a = PreferenceData.build(pairs, 0.37)
     b = PreferenceData.build(pairs[:10], 0.37)
     assert (a.is_val[:10] == b.is_val).all()
@@ -98,7 +98,7 @@ def test_validation_split_is_stable_across_builds():
 def test_target_ablation_regresses_onto_true_returns():
     rng = np.random.default_rng(3)
     segs = _segments(rng, 200)
-    pairs = [(segs[2 * q], segs[2 * q + 1], "left", q + 1) for q in range(100)]
+    pairs = [(segs[2 * q], segs[2 * q + 1], 1.0, q + 1) for q in range(100)]
     data = PreferenceData.build(pairs, 0.3)
     model = _model(loss="target")
     model.fit(data, epochs=60)
@@ -116,3 +116,29 @@ def test_save_and_load_round_trip(tmp_path):
     other = _model()
     other.load(tmp_path / "m.pt")
     np.testing.assert_allclose(model.predict(obs, act), other.predict(obs, act))
+
+
+def test_fast_path_matches_the_networks_own_forward_pass():
+    """The fused NumPy r̂ (every env step) is the same function as the torch ensemble."""
+    model = _model()
+    rng = np.random.default_rng(5)
+    segs = _segments(rng, 60)
+    pairs = [(segs[2 * q], segs[2 * q + 1], 1.0, q + 1) for q in range(30)]
+    model.fit(PreferenceData.build(pairs, 0.3), epochs=3)
+    obs = rng.normal(size=(64, 3)).astype(np.float32) * 3
+    act = rng.normal(size=(64, 1)).astype(np.float32)
+    model.update_normalization(obs, act)
+    fast = model.predict(obs, act)
+    np.testing.assert_allclose(fast, model.predict_torch(obs, act), rtol=1e-4, atol=1e-5)
+    assert fast.std() > 0.5  # normalised to std 1 over these steps, not a constant
+
+
+def test_uint8_observations_reach_the_network_unchanged():
+    """Image-like uint8 observations are cast at the network's input, not before."""
+    cfg = RewardFitConfig(ensemble_size=2)
+    obs_space = gym.spaces.Box(0, 255, (4, 4), np.uint8)
+    model = make_reward_model(obs_space, gym.spaces.Discrete(3), cfg, seed=0)
+    rng = np.random.default_rng(6)
+    obs = rng.integers(0, 256, size=(5, 4, 4), dtype=np.uint8)
+    act = rng.integers(0, 3, size=5)
+    np.testing.assert_allclose(model.predict(obs, act), model.predict(obs.astype(np.float32), act))

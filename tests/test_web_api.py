@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from rlhp.cli import main
+from rlhp.feedback import Judgement
 from rlhp.presets import get_preset
 from rlhp.store import Store
 from rlhp.web.server import MAX_BODY_BYTES, LabelServer
@@ -244,7 +245,7 @@ def test_next_leases_answers_and_idempotent_repeats(client: Client, server: Labe
     status, label = client.label(pair["query_id"], "left", "ann")
     assert status == 200 and label["judgement"] == "left" and label["labeller"] == "ann"
     with store_of(server) as store:
-        assert [(b.query_id, b.judgement, b.labeller) for b in store.labels()] == [
+        assert [(b.query_id, b.judgement.answer, b.labeller) for b in store.labels()] == [
             (pair["query_id"], "left", "ann")
         ]
     again_status, again = client.label(pair["query_id"], "left", "ann")
@@ -252,7 +253,7 @@ def test_next_leases_answers_and_idempotent_repeats(client: Client, server: Labe
     assert client.label(pair["query_id"], "right", "ann")[0] == 409
     with store_of(server) as store:
         assert store.count_labels() == 1
-        assert store.labels()[0].judgement == "left"
+        assert store.labels()[0].judgement == Judgement.from_answer("left")
     answered = {pair["query_id"]}
     while True:
         status, pair = client.next("ann")
@@ -269,7 +270,7 @@ def test_next_leases_answers_and_idempotent_repeats(client: Client, server: Labe
 def _store_snapshot(server: LabelServer) -> tuple:
     with store_of(server) as store:
         return (
-            [(b.query_id, b.judgement, b.labeller) for b in store.labels()],
+            [(b.query_id, b.judgement.to_json(), b.labeller) for b in store.labels()],
             [(q.id, q.status) for q in store.pending_queries()],
         )
 
@@ -317,6 +318,31 @@ def test_unknown_unleased_and_answered_queries_are_rejected(client: Client) -> N
     before = _store_snapshot(client.server)
     assert client.label(qid, "right", "bob")[0] == 409, "already answered"
     assert _store_snapshot(client.server) == before
+
+
+def test_a_query_over_more_clips_is_not_shown_and_a_two_clip_answer_to_it_is_422(
+    run_dir: Path,
+) -> None:
+    with Store(run_dir) as store:
+        ids = [s.id for s in store.recent_segments(3)]
+        (ranking,) = store.add_queries([ids], None, "random", 0)
+    server = start_server(run_dir)
+    client = Client(server)
+    try:
+        shown = set()
+        while True:
+            status, pair = client.next("ann")
+            if status == 204:
+                break
+            shown.add(pair["query_id"])
+            assert client.label(pair["query_id"], "left", "ann")[0] == 200
+        assert ranking not in shown and len(shown) == 3
+        before = _store_snapshot(server)
+        status, reply = client.label(ranking, "left", "ann")
+        assert status == 422 and "shows 3 segments" in reply["error"]
+        assert _store_snapshot(server) == before
+    finally:
+        server.stop()
 
 
 def test_expired_lease_returns_the_query_to_the_pool(run_dir: Path) -> None:

@@ -100,7 +100,7 @@ def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
             finally:
                 browser.close()
         labels = store.labels()
-        assert [(b.judgement, b.labeller) for b in labels] == [
+        assert [(b.judgement.answer, b.labeller) for b in labels] == [
             ("left", "tester"),
             ("right", "tester"),
         ]

@@ -1,55 +1,70 @@
-"""Agents: Stable-Baselines3 algorithms, built from a preset's tuned hyperparameters."""
+"""Agents: Stable-Baselines3 algorithms, built from a preset's tuned hyperparameters.
+
+:data:`ALGORITHMS` is the one list of the algorithms rlhp runs. Importing this module is cheap:
+SB3, sb3-contrib, torch and Gymnasium are imported only when an agent is built or checked.
+"""
 
 from __future__ import annotations
 
-from typing import Any
-
-import gymnasium as gym
-from stable_baselines3 import A2C, PPO, SAC
-from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.vec_env import VecEnv
-from torch import nn
+import importlib
+from typing import TYPE_CHECKING, Any
 
 from rlhp.errors import RlhpError
-from rlhp.presets import EnvPreset
 
+if TYPE_CHECKING:
+    import gymnasium as gym
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecEnv
 
-def _trpo() -> type[BaseAlgorithm]:
-    from sb3_contrib import TRPO
+    from rlhp.presets import EnvPreset
 
-    return TRPO
-
-
-ALGORITHMS = {"ppo": lambda: PPO, "a2c": lambda: A2C, "trpo": _trpo, "sac": lambda: SAC}
+# Where each algorithm's class lives (TRPO is in sb3-contrib).
+_CLASSES = {
+    "ppo": ("stable_baselines3", "PPO"),
+    "a2c": ("stable_baselines3", "A2C"),
+    "trpo": ("sb3_contrib", "TRPO"),
+    "sac": ("stable_baselines3", "SAC"),
+}
+ALGORITHMS: tuple[str, ...] = tuple(_CLASSES)
 
 # Action spaces each algorithm can act in (Stable-Baselines3's documented support).
-_SUPPORTED = {
-    "ppo": (gym.spaces.Box, gym.spaces.Discrete, gym.spaces.MultiDiscrete, gym.spaces.MultiBinary),
-    "a2c": (gym.spaces.Box, gym.spaces.Discrete, gym.spaces.MultiDiscrete, gym.spaces.MultiBinary),
-    "trpo": (gym.spaces.Box, gym.spaces.Discrete, gym.spaces.MultiDiscrete, gym.spaces.MultiBinary),
-    "sac": (gym.spaces.Box,),
-}
+_ON_POLICY_SPACES = ("Box", "Discrete", "MultiDiscrete", "MultiBinary")
+_SUPPORTED = {"ppo": _ON_POLICY_SPACES, "a2c": _ON_POLICY_SPACES, "trpo": _ON_POLICY_SPACES,
+              "sac": ("Box",)}  # fmt: skip
 
-_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
+# Presets name activation functions by these short names (their data stays plain strings).
+_ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh", "elu": "ELU", "leaky_relu": "LeakyReLU"}
 
 
 def check_action_space(algo: str, action_space: gym.Space, env_id: str) -> None:
-    if not isinstance(action_space, _SUPPORTED[algo]):
+    """Raise :class:`RlhpError` if ``algo`` cannot act in ``action_space``."""
+    from gymnasium import spaces
+
+    if not isinstance(action_space, tuple(getattr(spaces, n) for n in _SUPPORTED[algo])):
         raise RlhpError(
             f"{algo} cannot act in the {type(action_space).__name__} action space of {env_id}"
         )
 
 
 def algo_class(algo: str) -> type[BaseAlgorithm]:
-    return ALGORITHMS[algo]()
+    """The SB3 class of ``algo`` (one of :data:`ALGORITHMS`)."""
+    module, name = _CLASSES[algo]
+    return getattr(importlib.import_module(module), name)
 
 
 def hyperparameters(algo: str, preset: EnvPreset) -> dict[str, Any]:
-    """The preset's tuned values for ``algo`` as keyword arguments of the SB3 class."""
+    """The preset's tuned values for ``algo`` as keyword arguments of the SB3 class.
+
+    An ``activation_fn`` given by short name (``"relu"``) becomes the ``torch.nn`` class; one
+    given as a class (rl-baselines3-zoo's values, :mod:`rlhp.zoo`) is passed as it is.
+    """
     kwargs = dict(preset.algo_kwargs.get(algo, {}))
     policy_kwargs = dict(kwargs.pop("policy_kwargs", {}))
-    if "activation_fn" in policy_kwargs:
-        policy_kwargs["activation_fn"] = _ACTIVATIONS[policy_kwargs["activation_fn"]]
+    activation = policy_kwargs.get("activation_fn")
+    if isinstance(activation, str):
+        from torch import nn
+
+        policy_kwargs["activation_fn"] = getattr(nn, _ACTIVATIONS[activation])
     if policy_kwargs:
         kwargs["policy_kwargs"] = policy_kwargs
     return kwargs

@@ -68,6 +68,11 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="pause the policy when the teacher is this many labels behind the schedule",
     )
+    p.add_argument(
+        "--relabel-replay",
+        action="store_true",
+        help="sac: relabel the whole replay buffer with each new reward version (PEBBLE)",
+    )
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     p.add_argument("--host", default="127.0.0.1", help="labelling server address (--teacher human)")
     p.add_argument("--port", type=int, default=0, help="labelling server port (0: any free)")
@@ -91,6 +96,7 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         n_envs=args.n_envs,
         segment_steps=args.segment_steps,
         progress=not args.no_progress,
+        relabel_replay=args.relabel_replay,
     )
     if args.max_label_lag is not None:
         if args.max_label_lag < 0:

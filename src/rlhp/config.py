@@ -7,11 +7,14 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from rlhp.agents import ALGORITHMS as ALGOS
 from rlhp.errors import RlhpError
+from rlhp.selection import SELECTORS
+from rlhp.teachers import SIMULATED_TEACHERS
 
-ALGOS = ("ppo", "a2c", "trpo", "sac")
-SELECTIONS = ("disagreement", "random", "info-gain")
-SYNTHETIC_TEACHERS = ("oracle", "stoc", "mistake", "skip", "equal", "myopic")
+# Each list of names lives beside what it names; these are the CLI's views of them.
+SELECTIONS = tuple(SELECTORS)
+SYNTHETIC_TEACHERS = tuple(SIMULATED_TEACHERS)
 ABLATIONS = (
     "random-queries",
     "no-ensemble",
@@ -85,6 +88,9 @@ class TrainConfig:
     round_every: int | None = None
     checkpoint_every: int = 50_000
     max_label_lag: int | None = None
+    # Off-policy agents: give the whole replay buffer the new r̂ at each reward version
+    # (PEBBLE, Lee et al. 2021); off keeps the paper's method, where r̂ is applied per step only.
+    relabel_replay: bool = False
     progress: bool = True
     tensorboard: bool = True
     fit: RewardFitConfig = field(default_factory=RewardFitConfig)
@@ -120,6 +126,8 @@ class TrainConfig:
             raise RlhpError(f"--n-envs must be positive, got {self.n_envs}")
         if self.segment_steps is not None and self.segment_steps < 1:
             raise RlhpError(f"--segment-steps must be positive, got {self.segment_steps}")
+        if self.relabel_replay and self.algo != "sac":
+            raise RlhpError(f"--relabel-replay needs an off-policy agent (sac), not {self.algo}")
         if self.seed < 0:
             raise RlhpError(f"--seed must be non-negative, got {self.seed}")
 

@@ -2,20 +2,27 @@
 
 * :class:`FixedHorizon` removes the leak of variable-length episodes: the episode always lasts
   ``horizon`` steps, and a termination of the underlying task is hidden from the agent (the
-  simulation either goes on, or restarts inside the same episode). What was the termination
-  condition must be learned from the (learned) reward instead.
+  simulation goes on). What was the termination condition must be learned from the (learned)
+  reward instead.
 * :class:`TrueReward` puts the task's own reward, with action penalties removed, into
   ``info["true_reward"]`` and the simulator state before the step into ``info["render_state"]``.
+
+And the registry side of any Gymnasium env, a user's own included: :func:`find_env_spec` follows
+Gymnasium's ``module:EnvId`` convention (import ``module``, then look ``EnvId`` up), and
+:func:`ensure_registered` puts a captured :class:`~gymnasium.envs.registration.EnvSpec` back into
+a process that never saw the registration (a worker started with ``spawn``).
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 import warnings
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 
 # Gymnasium's v5 MuJoCo models still set ``<compiler settotalmass=...>``, which MuJoCo 4 reports as
 # deprecated every time such a model is compiled, i.e. for every env made. rlhp makes many
@@ -57,7 +64,7 @@ def physics_state(env: gym.Env) -> np.ndarray | None:
 
 def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
     """Restore a state captured by :func:`physics_state` (used to render clips)."""
-    unwrapped = env.unwrapped
+    unwrapped: Any = env.unwrapped  # a MujocoEnv (it has ``model`` and ``set_state``)
     nq = unwrapped.model.nq
     unwrapped.set_state(state[:nq], state[nq:])
 
@@ -65,35 +72,23 @@ def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
 class FixedHorizon(gym.Wrapper):
     """Episodes of exactly ``horizon`` steps; the agent never sees ``terminated=True``.
 
+    After the task's termination condition the simulation goes on (a fallen Hopper lies on the
+    ground and stops earning its healthy reward); ``info["task_terminated"]`` marks such steps.
+
     Args:
         env: the environment (its own time limit should be at least ``horizon``).
         horizon: episode length in steps.
-        on_termination: ``"continue"`` keeps simulating after the task's termination condition
-            (a fallen Hopper lies on the ground and stops earning its healthy reward);
-            ``"reset"`` restarts the task inside the same episode, adding ``termination_penalty``
-            to the true reward (for tasks whose simulation cannot go on).
-        termination_penalty: added to ``info["termination_penalty"]`` on a hidden reset.
     """
 
-    def __init__(
-        self,
-        env: gym.Env,
-        horizon: int,
-        on_termination: Literal["continue", "reset"] = "continue",
-        termination_penalty: float = 0.0,
-    ) -> None:
+    def __init__(self, env: gym.Env, horizon: int) -> None:
         super().__init__(env)
         if horizon < 1:
             raise ValueError(f"horizon must be positive, got {horizon}")
         self.horizon = horizon
-        self.on_termination = on_termination
-        self.termination_penalty = termination_penalty
         self._t = 0
-        self._terminated_once = False
 
     def reset(self, **kwargs: Any):
         self._t = 0
-        self._terminated_once = False
         return self.env.reset(**kwargs)
 
     def step(self, action):
@@ -106,9 +101,6 @@ class FixedHorizon(gym.Wrapper):
         info = dict(info)
         if terminated:
             info["task_terminated"] = True
-            if self.on_termination == "reset":
-                obs, _ = self.env.reset()
-                reward = float(reward) + self.termination_penalty
         # Our horizon is the only episode end the agent sees.
         truncated = self._t >= self.horizon
         return obs, reward, False, truncated, info
@@ -143,3 +135,36 @@ class TrueReward(gym.Wrapper):
         if before is not None:
             info["render_state"] = before
         return obs, reward, terminated, truncated, info
+
+
+def split_env_id(env_id: str) -> tuple[str | None, str]:
+    """``"module:EnvId"`` → ``("module", "EnvId")``; a plain id → ``(None, id)``."""
+    module, sep, name = env_id.partition(":")
+    return (module, name) if sep else (None, env_id)
+
+
+def find_env_spec(env_id: str) -> EnvSpec | None:
+    """The registered spec of ``env_id``, importing the module of a ``module:EnvId`` id first.
+
+    Returns ``None`` if the id is not registered (after the import).
+
+    Raises:
+        ModuleNotFoundError: the module of a ``module:EnvId`` id cannot be imported.
+    """
+    module, name = split_env_id(env_id)
+    if module:
+        importlib.import_module(module)
+    return gym.registry.get(name)
+
+
+def ensure_registered(env_id: str, spec: EnvSpec | None) -> None:
+    """Make ``env_id`` makeable in this process: import its module, register ``spec`` if missing.
+
+    A worker process started with ``spawn`` runs none of its parent's ``gym.register`` calls; the
+    spec its parent captured (:func:`find_env_spec`) registers the env again there.
+    """
+    module, _ = split_env_id(env_id)
+    if module:
+        importlib.import_module(module)
+    if spec is not None and spec.id not in gym.registry:
+        gym.registry[spec.id] = spec

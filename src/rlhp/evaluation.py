@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import csv
+import json
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from rlhp.presets import EnvPreset
+from rlhp.rundir import RunDir
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -24,7 +28,7 @@ def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> n
     venv = DummyVecEnv([preset.make_env for _ in range(n_episodes)])
     try:
         venv.seed(seed)
-        obs = venv.reset()
+        obs: Any = venv.reset()
         returns = np.zeros(n_episodes)
         for _ in range(preset.horizon):
             obs, _, dones, infos = venv.step(policy(obs))
@@ -40,3 +44,42 @@ def random_policy(preset: EnvPreset, seed: int) -> Policy:
     space = preset.make_env().action_space
     space.seed(seed)
     return lambda obs: np.stack([space.sample() for _ in range(len(obs))])
+
+
+EVAL_FIELDS = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]
+
+
+class EvalLog:
+    """The learning curve: ``evaluations.csv`` (and the same rows in ``progress.jsonl``)."""
+
+    def __init__(self, rundir: RunDir) -> None:
+        self.csv = rundir.evaluations
+        self.jsonl = rundir.progress
+
+    def append(self, row: dict[str, float | int]) -> None:
+        new = not self.csv.exists()
+        with open(self.csv, "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        with open(self.jsonl, "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+
+    def reset(self) -> None:
+        for path in (self.csv, self.jsonl):
+            path.unlink(missing_ok=True)
+
+    def drop_after(self, env_steps: int) -> int | None:
+        """Drop rows logged after ``env_steps`` (they belong to a policy that no longer
+        exists, after a resume from an earlier checkpoint); returns how many rows remain
+        (``None`` if there is no curve yet)."""
+        if not self.csv.exists():
+            return None
+        with open(self.csv, newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if int(r["env_steps"]) <= env_steps]
+        with open(self.csv, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        return len(rows)

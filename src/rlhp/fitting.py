@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlhp.reward_model import PreferenceData, RewardModel
+from rlhp.reward import PreferenceData, RewardModel
 from rlhp.segments import Segment
 from rlhp.store import Store
 
@@ -35,17 +35,26 @@ class RewardFitter:
         self.models_dir = Path(models_dir)
         self.val_fraction = val_fraction
         self.norm_segments = norm_segments
-        self._pairs: list[tuple[Segment, Segment, str, int]] = []
+        self._pairs: list[tuple[Segment, Segment, float, int]] = []
+        self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
+        self._labelled_ids: set[int] = set()  # every segment a label was given on
         self._last_label = 0
 
     def dataset(self) -> PreferenceData | None:
         """All labels so far (new ones are read incrementally); ``None`` if none is usable."""
         new = self.store.labels(after_id=self._last_label)
         if new:
-            ids = [i for lab in new for i in (lab.left_id, lab.right_id)]
-            segs = self.store.get_segments(ids)
-            for k, lab in enumerate(new):
-                self._pairs.append((segs[2 * k], segs[2 * k + 1], lab.judgement, lab.query_id))
+            segs = self.store.get_segments([i for lab in new for i in lab.segment_ids])
+            start = 0
+            for lab in new:
+                shown = segs[start : start + len(lab.segment_ids)]
+                start += len(shown)
+                self._labelled_ids.update(lab.segment_ids)
+                # Each label enters as the pairs it orders, (σ_i, σ_j, μ_i) for i < j (paper
+                # §2.2.3); "incomparable" orders none. A two-clip label is one (left, right, μ).
+                for i, j, mu in lab.judgement.pairs():
+                    self._pairs.append((shown[i], shown[j], mu, lab.query_id))
+            self._n_labels += len(new)
             self._last_label = new[-1].id
         try:
             return PreferenceData.build(self._pairs, self.val_fraction)
@@ -54,10 +63,14 @@ class RewardFitter:
 
     @property
     def n_labels(self) -> int:
-        return len(self._pairs)
+        return self._n_labels
+
+    def has_new_labels(self) -> bool:
+        """Whether the store holds labels this fitter has not fitted on yet."""
+        return self.n_labels < self.store.count_labels()
 
     def labelled_segment_ids(self) -> set[int]:
-        return {s.id for p in self._pairs for s in p[:2] if s.id is not None}
+        return set(self._labelled_ids)
 
     def fit_and_publish(self, epochs: int, max_steps: int | None = None) -> dict | None:
         """One fit, the normalisation refreshed on recent behaviour, and a new version."""

@@ -3,22 +3,49 @@
 A preset says how to build the env (kwargs that remove the control penalty and the termination),
 the episode horizon, the segment length, the label-rate constant, the reward scale, the labeller's
 instructions and tuned agent hyperparameters. Any other Gymnasium id gets :func:`generic_preset`,
-built from the env's own spaces and ``dt``; no code anywhere branches on an env name.
+built from the env's own spaces and ``dt`` and from rl-baselines3-zoo's tuned values where the zoo
+lists the env (:mod:`rlhp.zoo`); no code anywhere branches on an env name.
 
 Agent hyperparameters are rl-baselines3-zoo's published tuned values (``hyperparams/ppo.yml``,
 entries for the same tasks, MuJoCo v4 / classic control; ``trpo.yml``, ``sac.yml`` and ``a2c.yml``
-for the MuJoCo tasks they list), with the paper's entropy bonus where the paper sets one.
+for the MuJoCo tasks they list), with the paper's entropy bonus where the paper sets one. So is
+the normalisation, per algorithm: the zoo runs PPO, A2C and TRPO on MuJoCo under ``VecNormalize``
+and SAC without it.
+
+Envs of the user's own are taken in two ways, both of which reach the worker processes (started
+with ``spawn``, so they run none of the caller's registrations):
+
+* ``module:EnvId``, Gymnasium's way to name an env that a module registers when imported: the
+  preset keeps the whole string as its ``env_id``, so ``gym.make(preset.env_id)`` imports the
+  module in whichever process makes the env, and a resumed run or a report finds it the same way.
+* an id registered in the caller's process (``gym.register("MyEnv-v0", entry_point=MyEnv)``):
+  the preset carries the env's :class:`~gymnasium.envs.registration.EnvSpec`, captured when the
+  preset is built, and :meth:`EnvPreset.make_env` registers it where the id is missing. Its entry
+  point must then be picklable: a class or function defined at module level, or a
+  ``"module:Class"`` string.
 """
 
 from __future__ import annotations
 
+import pickle
+import warnings
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
+from gymnasium.envs.registration import EnvSpec
 
-from rlhp.envs import FixedHorizon, TrueReward, quiet_repeated_mujoco_warnings
+from rlhp.agents import ALGORITHMS
+from rlhp.envs import (
+    FixedHorizon,
+    TrueReward,
+    ensure_registered,
+    find_env_spec,
+    quiet_repeated_mujoco_warnings,
+    split_env_id,
+)
 from rlhp.errors import RlhpError
+from rlhp.zoo import hyperparams_dir, zoo_values
 
 # Paper A.1: segments of 1.5 s of simulated time, "which varies from 15 to 60 timesteps".
 SEGMENT_SECONDS = 1.5
@@ -42,8 +69,6 @@ class EnvPreset:
     horizon: int
     segment_steps: int
     env_kwargs: dict[str, Any] = field(default_factory=dict)
-    on_termination: Literal["continue", "reset"] = "continue"
-    termination_penalty: float = 0.0
     action_penalty: float = 0.0
     label_rate_c: float = MUJOCO_LABEL_RATE_C
     reward_std: float = 1.0
@@ -51,24 +76,50 @@ class EnvPreset:
     # Environments per algorithm where an algorithm's tuned values use another number than
     # ``n_envs`` (e.g. the zoo's TRPO runs 2 on MuJoCo, its SAC and A2C 1); ``--n-envs`` wins.
     algo_n_envs: dict[str, int] = field(default_factory=dict)
+    # Whether training runs under ``VecNormalize``, for algorithms without an entry in
+    # ``algo_normalize``; see :meth:`normalize_for`.
     normalize: bool = True
+    algo_normalize: dict[str, bool] = field(default_factory=dict)
     instructions: str = "Look at the clips and select the one in which better things happen."
     algo_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # The registry entry of an env without a paper preset, so that a process that never ran the
+    # env's registration (a spawned worker) can make it; ``None`` in the paper presets, whose
+    # envs Gymnasium registers in every process.
+    env_spec: EnvSpec | None = None
+
+    def normalize_for(self, algo: str) -> bool:
+        """Whether ``algo`` trains under ``VecNormalize`` (its own entry, else ``normalize``)."""
+        return self.algo_normalize.get(algo, self.normalize)
 
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """One environment with the fixed horizon and the true reward recorded in ``info``."""
         quiet_repeated_mujoco_warnings()
+        ensure_registered(self.env_id, self.env_spec)
         env = gym.make(
             self.env_id,
             max_episode_steps=self.horizon,
             render_mode=render_mode,
             **self.env_kwargs,
         )
-        env = FixedHorizon(env, self.horizon, self.on_termination, self.termination_penalty)
+        env = FixedHorizon(env, self.horizon)
         return TrueReward(env, self.action_penalty)
 
     def with_overrides(self, **changes: Any) -> EnvPreset:
         return replace(self, **changes)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Sent to a worker process: say which env cannot go, not just that a pickle failed.
+        if self.env_spec is not None:
+            try:
+                pickle.dumps(self.env_spec)
+            except Exception as exc:
+                raise RlhpError(
+                    f"{self.env_id} cannot be sent to the worker processes: its entry point "
+                    f"{self.env_spec.entry_point!r} cannot be pickled ({exc}); register a class "
+                    "or function defined at module level (or a 'module:Class' string), or run "
+                    "with --sync"
+                ) from None
+        return dict(self.__dict__)
 
 
 def _segment_steps(dt: float) -> int:
@@ -104,9 +155,15 @@ _ZOO_OTHERS = {
 }
 
 
+# The zoo normalises PPO, A2C and TRPO on MuJoCo ("normalize: true" in ppo.yml's MuJoCo entries
+# and in the "mujoco-defaults" of a2c.yml and trpo.yml) and never SAC (sac.yml has no normalize).
+_ZOO_MUJOCO_NORMALIZE = {"ppo": True, "a2c": True, "trpo": True, "sac": False}
+
+
 def _mujoco(env_id: str, dt: float, ppo: dict[str, Any], **kw: Any) -> EnvPreset:
     kw.setdefault("horizon", 1000)
     kw.setdefault("segment_steps", _segment_steps(dt))
+    kw.setdefault("algo_normalize", dict(_ZOO_MUJOCO_NORMALIZE))
     zoo = _ZOO_OTHERS.get(env_id)
     if zoo is None:
         # Not in the zoo's MuJoCo lists: the paper's TRPO discounting (A.1), SB3's defaults.
@@ -329,8 +386,28 @@ PRESETS: dict[str, EnvPreset] = {
 }
 
 
+def _registered_spec(env_id: str) -> EnvSpec:
+    """The env's registry entry (importing the module of a ``module:EnvId`` id); one-line errors."""
+    try:
+        spec = find_env_spec(env_id)
+    except ModuleNotFoundError as exc:
+        raise RlhpError(f"unknown environment {env_id!r}: {exc}") from None
+    if spec is None:
+        name = split_env_id(env_id)[1]
+        close = [k for k in PRESETS if k.split("-")[0].lower() == name.split("-")[0].lower()]
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise RlhpError(f"unknown environment {env_id!r}{hint}")
+    return spec
+
+
 def generic_preset(env_id: str) -> EnvPreset:
-    """Defaults for a Gymnasium id without a preset, derived from the env itself."""
+    """Defaults for a Gymnasium id without a preset, derived from the env itself.
+
+    ``env_id`` may be ``module:EnvId``. Each algorithm that rl-baselines3-zoo lists the env under
+    gets the zoo's tuned values (:func:`rlhp.zoo.zoo_values`: its SB3 arguments, ``n_envs`` and
+    normalisation); the others get SB3's defaults, one env and ``VecNormalize``.
+    """
+    spec = _registered_spec(env_id)
     try:
         env = gym.make(env_id)
     except gym.error.Error as exc:
@@ -343,15 +420,37 @@ def generic_preset(env_id: str) -> EnvPreset:
         seg = _segment_steps(float(dt)) if dt else 25
     finally:
         env.close()
-    return EnvPreset(env_id=env_id, horizon=horizon, segment_steps=min(seg, horizon))
+    if hyperparams_dir() is None:
+        warnings.warn(
+            "rl_zoo3 is not installed (pip install --no-deps rl_zoo3): envs without a preset "
+            "train with Stable-Baselines3's default hyperparameters",
+            stacklevel=2,
+        )
+    algo_kwargs: dict[str, dict[str, Any]] = {}
+    algo_n_envs: dict[str, int] = {}
+    algo_normalize: dict[str, bool] = {}
+    for algo in ALGORITHMS:
+        entry = zoo_values(algo, split_env_id(env_id)[1])
+        if entry is not None:
+            algo_kwargs[algo] = entry.algo_kwargs
+            algo_n_envs[algo] = entry.n_envs
+            algo_normalize[algo] = entry.normalize
+    return EnvPreset(
+        env_id=env_id,
+        horizon=horizon,
+        segment_steps=min(seg, horizon),
+        algo_kwargs=algo_kwargs,
+        algo_n_envs=algo_n_envs,
+        algo_normalize=algo_normalize,
+        env_spec=spec,
+    )
 
 
 def get_preset(env_id: str) -> EnvPreset:
-    """The preset for ``env_id``: a paper preset, or generic defaults for any registered env."""
+    """The preset for ``env_id``: a paper preset, or generic defaults for any registered env.
+
+    ``env_id`` may name a module to import first, ``module:EnvId`` (Gymnasium's convention).
+    """
     if env_id in PRESETS:
         return PRESETS[env_id]
-    if env_id not in gym.registry:
-        close = [k for k in PRESETS if k.split("-")[0].lower() == env_id.split("-")[0].lower()]
-        hint = f" (did you mean {close[0]}?)" if close else ""
-        raise RlhpError(f"unknown environment {env_id!r}{hint}")
     return generic_preset(env_id)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rlhp.reward_model import RewardModel
+from rlhp.reward import RewardModel
 from rlhp.selection import RandomSelector, Selector, candidate_pairs, member_preferences, select
 from rlhp.store import Store
 from rlhp.teachers import Teacher
@@ -51,15 +51,15 @@ class QueryMaker:
             # No fitted ensemble yet (the first labels, from the random policy): ask at random.
             selector = RandomSelector()
         chosen, scores = select(selector, pairs, p_left, n, self.rng)
-        ids = [(pool[i].id, pool[j].id) for i, j in pairs[chosen]]
-        return self.store.add_queries(ids, scores, selector.name, env_step)
+        groups = [(pool[i].id, pool[j].id) for i, j in pairs[chosen]]
+        return self.store.add_queries(groups, scores, selector.name, env_step)
 
 
 def answer_pending(store: Store, teacher: Teacher) -> int:
     """Let a synthetic or scripted teacher answer every pending query; returns how many."""
     n = 0
     for q in store.pending_queries():
-        left, right = store.get_segments([q.left_id, q.right_id])
-        store.add_label(q.id, teacher.judge(left, right), teacher.name)
+        segments = store.get_segments(q.segment_ids)
+        store.add_label(q.id, teacher.judge(segments), teacher.name)
         n += 1
     return n

@@ -308,7 +308,10 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
             steps, mean, std = _mean_curve([r.curve for r in g.runs])
             if steps.size == 0:
                 continue
-            style = {"color": colours[g.line], "lw": 2 if g.variant == TRUE_VARIANT else 1.6}
+            style: dict[str, Any] = {
+                "color": colours[g.line],
+                "lw": 2 if g.variant == TRUE_VARIANT else 1.6,
+            }
             if g.variant == TRUE_VARIANT:
                 style["ls"] = "--"
             ax.plot(steps, mean, label=f"{g.line} (n={len(g.runs)})", **style)

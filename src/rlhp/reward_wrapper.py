@@ -7,6 +7,7 @@ boundary of rl-teacher, without patching the agent).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -25,7 +26,6 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             true reward (the ``--reward true`` baseline). It can be swapped at any time with
             :meth:`set_reward_fn` (a new reward-model version).
         segment_steps: segment length; ``on_segments`` receives each batch of finished segments.
-        step_offset: env steps already taken (after a resume), for segment bookkeeping.
     """
 
     def __init__(
@@ -34,20 +34,19 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         reward_fn: RewardFn | None,
         segment_steps: int,
         on_segments: Callable[[list[Segment]], None] | None = None,
-        step_offset: int = 0,
     ) -> None:
         super().__init__(venv)
         self.reward_fn = reward_fn
         self.on_segments = on_segments
         self.cutter = SegmentCutter(venv.num_envs, segment_steps)
-        self.env_steps = step_offset
-        self._obs: np.ndarray | None = None
+        self.env_steps = 0  # a resumed run sets it from its checkpoint
+        self._obs: Any = None
         self._actions: np.ndarray | None = None
 
     def set_reward_fn(self, reward_fn: RewardFn | None) -> None:
         self.reward_fn = reward_fn
 
-    def reset(self) -> np.ndarray:
+    def reset(self) -> Any:
         self._obs = self.venv.reset()
         return self._obs
 

@@ -53,6 +53,18 @@ class Segment:
         return float(np.sum(self.true_rewards))
 
 
+def _stored_obs(obs: np.ndarray) -> np.ndarray:
+    """Observations as a segment keeps them: the env's dtype, floats as float32.
+
+    Integer and boolean observations (uint8 frames, MinAtar's bool grids) keep their dtype, a
+    quarter of float32's space or less; the reward model casts them at its input. Floating ones
+    (MuJoCo's are float64) are stored as float32, the precision the reward model computes in.
+    """
+    if np.issubdtype(obs.dtype, np.floating):
+        return obs.astype(np.float32, copy=False)
+    return obs
+
+
 @dataclass
 class _Partial:
     obs: list[np.ndarray] = field(default_factory=list)
@@ -99,7 +111,7 @@ class SegmentCutter:
             if len(part.obs) == self.length:
                 finished.append(
                     Segment(
-                        obs=np.stack(part.obs).astype(np.float32, copy=False),
+                        obs=_stored_obs(np.stack(part.obs)),
                         actions=np.stack(part.actions),
                         true_rewards=np.asarray(part.rewards, dtype=np.float32),
                         states=np.stack(part.states) if len(part.states) == self.length else None,

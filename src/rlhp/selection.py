@@ -68,8 +68,8 @@ class InfoGainSelector:
 
 
 SELECTORS: dict[str, type] = {
-    "random": RandomSelector,
     "disagreement": DisagreementSelector,
+    "random": RandomSelector,
     "info-gain": InfoGainSelector,
 }
 
@@ -85,7 +85,7 @@ def candidate_pairs(n_segments: int, n_pairs: int, rng: np.random.Generator) -> 
     total = n_segments * (n_segments - 1) // 2
     n_pairs = min(n_pairs, total)
     seen: set[tuple[int, int]] = set()
-    out = []
+    out: list[tuple[int, int]] = []
     while len(out) < n_pairs:
         i, j = rng.choice(n_segments, 2, replace=False)
         key = (min(i, j), max(i, j))

@@ -1,4 +1,4 @@
-"""Teachers: who judges a pair of segments.
+"""Teachers: who judges the segments of a query (a pair, in the paper).
 
 * :class:`SimulatedTeacher` covers the synthetic oracle of the paper (§3.1: prefers the segment
   with the higher true return) and the B-Pref simulated teachers (Lee et al. 2021, "B-Pref:
@@ -7,6 +7,9 @@
 * :class:`CallableTeacher` wraps a user's Python function (scripted preferences, for behaviours
   that have no reward function, like the paper's "backflip" of §3.2).
 * The human teacher is the web page (:mod:`rlhp.web`); it answers through the store.
+
+Every teacher answers with a :class:`~rlhp.feedback.Judgement`; for two segments that is one of
+the paper's four answers (§2.2.3).
 """
 
 from __future__ import annotations
@@ -14,22 +17,28 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from rlhp.errors import RlhpError
+from rlhp.feedback import TWO_CLIP_ANSWERS, Judgement
 from rlhp.segments import Segment
 
 
 class Teacher(Protocol):
-    """Judges a pair of segments: ``"left"``, ``"right"``, ``"equal"`` or ``"incomparable"``."""
+    """Judges the segments of one query, in the order shown (two in the paper)."""
 
     name: str
 
-    def judge(self, left: Segment, right: Segment) -> str: ...
+    def judge(self, segments: Sequence[Segment]) -> Judgement: ...
+
+
+def _at_least_two(segments: Sequence[Segment]) -> None:
+    if len(segments) < 2:
+        raise ValueError(f"a query shows at least 2 segments, got {len(segments)}")
 
 
 @dataclass
@@ -49,6 +58,9 @@ class SimulatedTeacher:
 
     B-Pref scales its thresholds by the average return of a segment; here that scale is the
     running mean of ``|R|`` over the segments this teacher has seen.
+
+    More than two segments are ranked by (γ-weighted) true return, equal returns sharing a tier;
+    that is only defined for the noiseless teacher (β = ∞, no ε, no thresholds) so far.
     """
 
     name: str = "oracle"
@@ -65,6 +77,11 @@ class SimulatedTeacher:
         self._scale_sum = 0.0
         self._scale_n = 0
 
+    @property
+    def _rng(self) -> np.random.Generator:
+        assert self.rng is not None  # set in __post_init__
+        return self.rng
+
     def _return(self, seg: Segment) -> float:
         r = np.asarray(seg.true_rewards, dtype=np.float64)
         if self.gamma == 1.0:
@@ -72,7 +89,13 @@ class SimulatedTeacher:
         weights = self.gamma ** np.arange(len(r) - 1, -1, -1)
         return float(np.dot(weights, r))
 
-    def judge(self, left: Segment, right: Segment) -> str:
+    def judge(self, segments: Sequence[Segment]) -> Judgement:
+        _at_least_two(segments)
+        if len(segments) == 2:
+            return Judgement.from_answer(self._judge_pair(segments[0], segments[1]))
+        return self._rank(segments)
+
+    def _judge_pair(self, left: Segment, right: Segment) -> str:
         r1, r2 = self._return(left), self._return(right)
         self._scale_sum += abs(r1) + abs(r2)
         self._scale_n += 2
@@ -88,10 +111,35 @@ class SimulatedTeacher:
         else:
             z = float(np.clip(self.beta * (r1 - r2), -50, 50))
             p_left = 1.0 / (1.0 + math.exp(-z))
-            answer = "left" if self.rng.random() < p_left else "right"
-        if self.eps > 0 and self.rng.random() < self.eps:
+            answer = "left" if self._rng.random() < p_left else "right"
+        if self.eps > 0 and self._rng.random() < self.eps:
             answer = "right" if answer == "left" else "left"
         return answer
+
+    def _rank(self, segments: Sequence[Segment]) -> Judgement:
+        noisy = {
+            "beta": not math.isinf(self.beta),
+            "eps": self.eps > 0,
+            "skip_threshold": self.skip_threshold > 0,
+            "equal_threshold": self.equal_threshold > 0,
+        }
+        if any(noisy.values()):
+            names = ", ".join(k for k, v in noisy.items() if v)
+            raise NotImplementedError(
+                f"teacher {self.name} ranks more than two segments only without noise ({names})"
+            )
+        returns = [self._return(seg) for seg in segments]
+        self._scale_sum += sum(abs(r) for r in returns)
+        self._scale_n += len(returns)
+        tiers: list[list[int]] = []
+        last: float | None = None
+        for position in sorted(range(len(returns)), key=lambda p: -returns[p]):
+            if last is not None and returns[position] == last:
+                tiers[-1].append(position)
+            else:
+                tiers.append([position])
+            last = returns[position]
+        return Judgement.ranking(tiers, len(segments))
 
 
 # B-Pref (Lee et al. 2021, §4): the six simulated teachers.
@@ -110,7 +158,7 @@ class TeacherError(RlhpError):
 
 
 class CallableTeacher:
-    """A user function ``f(left: Segment, right: Segment)`` as a teacher.
+    """A user function ``f(left: Segment, right: Segment)`` as a teacher (it judges pairs).
 
     The function returns ``"left"``/``"right"``/``"equal"``/``"incomparable"``, or a number:
     positive for left, negative for right, zero for equal, ``None`` for incomparable.
@@ -120,7 +168,15 @@ class CallableTeacher:
         self.fn = fn
         self.name = name
 
-    def judge(self, left: Segment, right: Segment) -> str:
+    def judge(self, segments: Sequence[Segment]) -> Judgement:
+        _at_least_two(segments)
+        if len(segments) != 2:
+            raise TeacherError(
+                f"teacher {self.name} judges pairs; this query shows {len(segments)} segments"
+            )
+        return Judgement.from_answer(self._answer(segments[0], segments[1]))
+
+    def _answer(self, left: Segment, right: Segment) -> str:
         try:
             answer = self.fn(left, right)
         except Exception as exc:
@@ -128,7 +184,7 @@ class CallableTeacher:
         if answer is None:
             return "incomparable"
         if isinstance(answer, str):
-            if answer not in ("left", "right", "equal", "incomparable"):
+            if answer not in TWO_CLIP_ANSWERS:
                 raise TeacherError(
                     f"teacher {self.name} returned {answer!r}; expected left, right, equal or "
                     "incomparable"

@@ -33,12 +33,16 @@ from typing import Any
 import numpy as np
 import torch
 
+from rlhp.asking import Asker
 from rlhp.config import TrainConfig
 from rlhp.errors import RlhpError
 from rlhp.fitting import RewardFitter
 from rlhp.presets import EnvPreset
-from rlhp.queries import QueryMaker, answer_pending
-from rlhp.reward_model import RewardModel
+from rlhp.progress import Board
+from rlhp.queries import QueryMaker
+from rlhp.reward import RewardModel, make_reward_model
+from rlhp.reward.versions import ModelFollower
+from rlhp.rundir import RunDir
 from rlhp.schedule import LabelSchedule
 from rlhp.selection import make_selector
 from rlhp.store import Store
@@ -50,8 +54,6 @@ REFRESH_SECONDS = 20.0
 # New labels are fitted at most this often, leaving most of a core to the policy.
 MIN_FIT_INTERVAL = 2.0
 MAX_RESTARTS = 3
-# Where the server worker says which port it listens on.
-SERVER_PORT_KEY = "server_port"
 WORKER_NICENESS = 10
 PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
@@ -77,40 +79,25 @@ class WorkerDied(RlhpError):
 
 
 def new_model(cfg: TrainConfig, preset: EnvPreset) -> RewardModel:
+    """A worker's own reward model, built from the env's spaces as the policy's is."""
     env = preset.make_env()
     try:
-        return RewardModel(
+        return make_reward_model(
             env.observation_space, env.action_space, cfg.fit, preset.reward_std, cfg.seed
         )
     finally:
         env.close()
 
 
-class ModelFollower:
-    """Keeps a local :class:`RewardModel` at the newest published version."""
-
-    def __init__(self, store: Store, model: RewardModel, models_dir: Path) -> None:
-        self.store = store
-        self.model = model
-        self.models_dir = Path(models_dir)
-        self.version = 0
-
-    def refresh(self) -> bool:
-        """Load a newer version if there is one; returns whether it did."""
-        latest = self.store.latest_model()
-        if latest is None or latest["version"] <= self.version:
-            return False
-        self.model.load(self.models_dir / latest["path"])
-        self.version = latest["version"]
-        return True
-
-
 def _labeller(
     run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[], bool], **_: Any
 ) -> None:
+    """Asks as the schedule wants, from the policy's reported step count (paper §2.2.4)."""
+    rundir = RunDir(run_dir)
     store = Store(run_dir, create=False)
+    board = Board(store)
     schedule = LabelSchedule(cfg.labels, cfg.steps, cfg.initial_label_fraction, preset.label_rate_c)
-    follower = ModelFollower(store, new_model(cfg, preset), run_dir / "models")
+    follower = ModelFollower(store, new_model(cfg, preset), rundir.models)
     rng = np.random.default_rng([cfg.seed, 2, int(time.time())])
     maker = QueryMaker(
         store, make_selector(cfg.selection), cfg.candidate_factor, cfg.pool_size, rng
@@ -118,45 +105,42 @@ def _labeller(
     teacher = None
     if cfg.teacher != "human":
         teacher = make_teacher(cfg.teacher, np.random.default_rng([cfg.seed, 1, int(time.time())]))
+    asker = Asker(store, maker, schedule, cfg.labels, cfg.pool_size, teacher)
     while not stop():
-        if store.get_meta("pool_ready", False):
-            steps = int(store.get_meta("env_steps", 0))
-            due = cfg.labels if store.get_meta("policy_done", False) else schedule.due(steps)
-            missing = due - store.count_queries()
+        policy = board.policy()
+        if policy.pool_ready:
             # Ask in small batches rather than one query per wake-up: each selection scores the
             # whole recent pool with the ensemble.
-            batch = 1 if store.get_meta("policy_done", False) else max(1, cfg.labels // 100)
-            if missing >= batch:
-                follower.refresh()
-                maker.make_queries(missing, follower.model if follower.version else None, steps)
-                store.prune_segments(keep_recent=cfg.pool_size)
-            if teacher is not None:
-                answer_pending(store, teacher)
-            store.set_meta("labels_due", due)
+            batch = 1 if policy.policy_done else max(1, cfg.labels // 100)
+            follower.refresh()
+            model = follower.model if follower.version else None
+            due = asker.step(policy.env_steps, model, final=policy.policy_done, min_batch=batch)
+            board.report_labels_due(due)
         time.sleep(POLL_SECONDS)
 
 
 def _fitter(
     run_dir: Path, cfg: TrainConfig, preset: EnvPreset, stop: Callable[[], bool], **_: Any
 ) -> None:
+    """Refits whenever new labels arrive, and now and then to renormalise (paper §2.2.3)."""
+    rundir = RunDir(run_dir)
     store = Store(run_dir, create=False)
     model = new_model(cfg, preset)
     latest = store.latest_model()
     if latest is not None:  # a restart or a resume: go on from the newest version
-        model.load(run_dir / "models" / latest["path"])
-    fitter = RewardFitter(store, model, run_dir / "models", cfg.fit.val_fraction)
+        model.load(rundir.models / latest["path"])
+    fitter = RewardFitter(store, model, rundir.models, cfg.fit.val_fraction)
     last_publish = time.time()
     while not stop():
-        n = store.count_labels()
         if model.fits == 0:
             # The policy's process pre-trains the first version (paper A.1/A.2) while it waits
             # to start RL; the fitter goes on from there.
             latest = store.latest_model()
             if latest is not None:
-                model.load(run_dir / "models" / latest["path"])
+                model.load(rundir.models / latest["path"])
                 fitter.dataset()  # take in the labels that version was fitted on
                 last_publish = time.time()
-        elif (n > fitter.n_labels and time.time() - last_publish > MIN_FIT_INTERVAL) or (
+        elif (fitter.has_new_labels() and time.time() - last_publish > MIN_FIT_INTERVAL) or (
             time.time() - last_publish > REFRESH_SECONDS
         ):
             fitter.fit_and_publish(cfg.fit.epochs_per_fit, cfg.fit.max_steps_per_fit)
@@ -179,14 +163,14 @@ def _server(
     server = LabelServer(run_dir, host=host, port=port, token=token).start()
     try:
         with Store(run_dir, create=False) as store:
-            store.set_meta(SERVER_PORT_KEY, server.port)
+            Board(store).report_server_port(server.port)
         while not stop():
             time.sleep(POLL_SECONDS)
     finally:
         server.stop()
 
 
-WORKERS = {"labeller": _labeller, "fitter": _fitter, "server": _server}
+WORKERS: dict[str, Callable[..., None]] = {"labeller": _labeller, "fitter": _fitter, "server": _server}
 
 
 def _die_with_parent(parent: int) -> None:
@@ -216,7 +200,7 @@ def _entry(
     if cpus:
         os.sched_setaffinity(0, cpus)
     torch.set_num_threads(1)
-    log = Path(run_dir) / "logs" / f"{name}.log"
+    log = RunDir(run_dir).log(name)
     log.parent.mkdir(exist_ok=True)
 
     def stop() -> bool:
@@ -286,13 +270,17 @@ class Workers:
                 self.restarts[name] += 1
                 self._spawn(name)
                 continue
-            log = self.run_dir / "logs" / f"{name}.log"
-            text = log.read_text() if log.exists() else ""
-            last = text.strip().splitlines()[-1] if text.strip() else f"exit code {code}"
+            log = RunDir(self.run_dir).log(name)
+            text = log.read_text().strip() if log.exists() else ""
+            if not text:
+                # It died before its own code ran (e.g. it could not import or unpickle what
+                # it was given): its error went to this process's stderr.
+                raise WorkerDied(
+                    f"the {name} worker died with exit code {code} before it could write "
+                    f"{log} (its error, if any, is on stderr above)"
+                )
+            last = text.splitlines()[-1]
             raise WorkerDied(f"the {name} worker died: {last} (traceback in {log})")
-
-    def pids(self) -> list[int]:
-        return [p.pid for p in self._procs.values() if p.pid is not None]
 
     def stop(self, timeout: float = 10.0) -> None:
         """Ask every worker to stop, then make sure none is left."""

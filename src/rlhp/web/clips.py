@@ -302,7 +302,7 @@ class ClipRenderer:
                 if segment is None:
                     break
                 with self._lock:
-                    job = self._jobs.get(int(segment.id))
+                    job = self._jobs.get(_stored_id(segment))
                 if job is None or job.done() or not job.set_running_or_notify_cancel():
                     continue
                 try:
@@ -331,6 +331,7 @@ class ClipRenderer:
         from rlhp.presets import get_preset
 
         choose_gl_backend()
+        assert self.env_id is not None  # _mujoco_env asks only when it is known
         preset = get_preset(self.env_id)
         sized = preset.with_overrides(
             env_kwargs={**preset.env_kwargs, "width": self.size, "height": self.size}
@@ -363,8 +364,8 @@ class ClipRenderer:
         sheet, columns = sprite_sheet(frames)
         h, w = frames[0].shape[:2]
         clip = Clip(
-            name=self.clip_name(segment.id),
-            segment_id=int(segment.id),
+            name=self.clip_name(_stored_id(segment)),
+            segment_id=_stored_id(segment),
             frames=len(frames),
             fps=round(clip_fps(len(frames), len(segment), dt), 3),
             width=int(w),
@@ -383,3 +384,9 @@ class ClipRenderer:
         # The JSON is written last: its presence means the sprite is complete.
         os.replace(tmp, meta_path)
         return clip
+
+
+def _stored_id(segment: Segment) -> int:
+    """The store id of a segment that :meth:`ClipRenderer.submit` accepted (it has one)."""
+    assert segment.id is not None
+    return int(segment.id)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rlhp.store import JUDGEMENTS
+from rlhp.feedback import TWO_CLIP_ANSWERS
 
 _MAX_ID = 2**63 - 1
 _LABELLER = {
@@ -72,7 +72,7 @@ _SCHEMAS: dict[str, Any] = {
         "additionalProperties": False,
         "properties": {
             "query_id": {"type": "integer", "minimum": 1, "maximum": _MAX_ID},
-            "judgement": {"type": "string", "enum": list(JUDGEMENTS)},
+            "judgement": {"type": "string", "enum": list(TWO_CLIP_ANSWERS)},
             "labeller": _LABELLER,
         },
     },
@@ -82,7 +82,7 @@ _SCHEMAS: dict[str, Any] = {
         "properties": {
             "label_id": {"type": "integer"},
             "query_id": {"type": "integer"},
-            "judgement": {"type": "string", "enum": list(JUDGEMENTS)},
+            "judgement": {"type": "string", "enum": list(TWO_CLIP_ANSWERS)},
             "labeller": {"type": "string"},
             "created": {"type": "number"},
         },

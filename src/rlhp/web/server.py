@@ -35,7 +35,17 @@ from typing import Any
 from urllib.parse import parse_qs, quote, urlsplit
 
 from rlhp.errors import RlhpError
-from rlhp.store import JUDGEMENTS, LabelRejected, Query, Store
+from rlhp.feedback import TWO_CLIP_ANSWERS, Judgement
+from rlhp.progress import Board
+from rlhp.store import (
+    AlreadyAnswered,
+    InvalidJudgement,
+    LabelRejected,
+    NotLeased,
+    Query,
+    Store,
+    UnknownQuery,
+)
 from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
 
 log = logging.getLogger(__name__)
@@ -50,6 +60,15 @@ _LABELLER_RE = re.compile(LABELLER_PATTERN)
 _CLIP_NAME_RE = re.compile(r"segment-[0-9]{1,19}\.(jpg|json)")
 _MAX_SQLITE_INT = 2**63 - 1
 TOKEN_HEADER = "X-Rlhp-Token"
+# The page shows two clips side by side; queries over more segments wait for another client.
+_PAGE_SEGMENTS = 2
+# How each of the store's refusals reaches the page.
+_REJECTED_STATUS: dict[type[LabelRejected], int] = {
+    UnknownQuery: 404,
+    InvalidJudgement: 422,
+    AlreadyAnswered: 409,
+    NotLeased: 409,
+}
 
 _STATIC = {
     "app.js": "text/javascript; charset=utf-8",
@@ -167,12 +186,13 @@ class LabelServer:
             raise RlhpError("the token must be 8–256 characters of A–Z, a–z, 0–9, _ - . ~")
         self.run_dir = Path(run_dir)
         self.store = Store(self.run_dir, create=False)
+        self.board = Board(self.store)
         self.token = token or secrets.token_urlsafe(24)
         self.lease_seconds = float(lease_seconds)
         self.render_ahead = int(render_ahead)
         self.policy_clip_seconds = float(policy_clip_seconds)
         self.renderer = ClipRenderer(
-            self.run_dir, self.store.get_meta("env_id"), size=clip_size, max_frames=max_frames
+            self.run_dir, self._env_id(), size=clip_size, max_frames=max_frames
         )
         server_class = _HTTPServer6 if ":" in host else _HTTPServer
         try:
@@ -247,18 +267,23 @@ class LabelServer:
 
     # -- clips --------------------------------------------------------------------------------
 
+    def _env_id(self) -> str | None:
+        info = self.board.info()
+        return info.env_id if info else None
+
     def _refresh_env_id(self) -> None:
         # The trainer may write env_id after the server started (``rlhp label`` before training).
         if self.renderer.env_id is None:
-            self.renderer.env_id = self.store.get_meta("env_id")
+            self.renderer.env_id = self._env_id()
 
-    def query_clips(self, query: Query) -> tuple[Clip, Clip]:
-        """The clips of a query's two segments, rendering them now if they are not ready."""
+    def query_clips(self, query: Query) -> list[Clip]:
+        """The clips of a query's segments in the order shown, rendering any not ready yet."""
         self._refresh_env_id()
-        left, right = self.store.get_segments([query.left_id, query.right_id])
-        left_job = self.renderer.submit(left, PRIORITY_NOW)
-        right_job = self.renderer.submit(right, PRIORITY_NOW)
-        return left_job.result(timeout=300), right_job.result(timeout=300)
+        jobs = [
+            self.renderer.submit(segment, PRIORITY_NOW)
+            for segment in self.store.get_segments(query.segment_ids)
+        ]
+        return [job.result(timeout=300) for job in jobs]
 
     def _render_ahead_loop(self) -> None:
         """Keep the clips of the next pending queries (and of the current policy) rendered."""
@@ -273,9 +298,10 @@ class LabelServer:
     def _render_ahead_once(self) -> None:
         self._refresh_env_id()
         wanted = self.render_ahead + self.store.count_live_leases()
-        pending = self.store.pending_queries()[:wanted]
+        shown = [q for q in self.store.pending_queries() if len(q.segment_ids) == _PAGE_SEGMENTS]
+        pending = shown[:wanted]
         if pending:
-            ids = [i for q in pending for i in (q.left_id, q.right_id)]
+            ids = [i for q in pending for i in q.segment_ids]
             missing = [i for i in dict.fromkeys(ids) if self.renderer.cached(i) is None]
             for segment in self.store.get_segments(missing):
                 self.renderer.submit(segment, PRIORITY_AHEAD)
@@ -301,7 +327,7 @@ class LabelServer:
         if custom.is_file():
             with open(custom, encoding="utf-8", errors="replace") as f:
                 return f.read(MAX_INSTRUCTIONS_BYTES).strip()
-        env_id = self.store.get_meta("env_id")
+        env_id = self._env_id()
         if env_id:
             from rlhp.presets import get_preset
 
@@ -323,13 +349,14 @@ class LabelServer:
                 "val_accuracy": None if accuracy is None else float(accuracy),
             }
         clip = self._policy_clip
+        info = self.board.info()
         return {
-            "env_id": self.store.get_meta("env_id"),
+            "env_id": info.env_id if info else None,
             "labels": self.store.count_labels(),
             "your_labels": None if labeller is None else self.store.count_labels_by(labeller),
-            "labels_due": self.store.get_meta("labels_due"),
-            "labels_budget": self.store.get_meta("labels_budget"),
-            "env_steps": self.store.get_meta("env_steps"),
+            "labels_due": self.board.labels_due(),
+            "labels_budget": info.labels_budget if info else None,
+            "env_steps": self.board.policy().env_steps,
             "pending_queries": self.store.count_queries("pending"),
             "active_leases": self.store.count_live_leases(),
             "reward_model": reward_model,
@@ -340,7 +367,7 @@ class LabelServer:
 
     def next_query(self, labeller: str) -> dict[str, Any] | None:
         """Lease the next query for ``labeller`` with its two clips, or ``None`` if there is none."""
-        query = self.store.lease_query(labeller, self.lease_seconds)
+        query = self.store.lease_query(labeller, self.lease_seconds, n_segments=_PAGE_SEGMENTS)
         self._wake.set()
         if query is None:
             return None
@@ -362,7 +389,7 @@ def _check_labeller(value: Any) -> str:
     return value
 
 
-def _parse_label(body: bytes) -> tuple[int, str, str]:
+def _parse_label(body: bytes) -> tuple[int, Judgement, str]:
     try:
         data = json.loads(body.decode("utf-8"))
     except (UnicodeDecodeError, ValueError):
@@ -375,10 +402,17 @@ def _parse_label(body: bytes) -> tuple[int, str, str]:
     query_id = data.get("query_id")
     if type(query_id) is not int or not 1 <= query_id <= _MAX_SQLITE_INT:
         raise _HttpError(422, "query_id must be a positive integer")
-    judgement = data.get("judgement")
-    if judgement not in JUDGEMENTS:
-        raise _HttpError(422, f"judgement must be one of {', '.join(JUDGEMENTS)}")
-    return query_id, judgement, _check_labeller(data.get("labeller"))
+    answer = data.get("judgement")
+    if not isinstance(answer, str) or answer not in TWO_CLIP_ANSWERS:
+        raise _HttpError(422, f"judgement must be one of {', '.join(TWO_CLIP_ANSWERS)}")
+    return query_id, Judgement.from_answer(answer), _check_labeller(data.get("labeller"))
+
+
+def _rejected_status(exc: LabelRejected) -> int:
+    for kind, status in _REJECTED_STATUS.items():
+        if isinstance(exc, kind):
+            return status
+    return 409
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -561,14 +595,14 @@ class _Handler(BaseHTTPRequestHandler):
         try:
             label = self.app.store.add_label(query_id, judgement, labeller, require_lease=True)
         except LabelRejected as exc:
-            raise _HttpError(exc.status, str(exc)) from None
+            raise _HttpError(_rejected_status(exc), str(exc)) from None
         self.app._wake.set()
         return _Response.json(
             200,
             {
                 "label_id": label.id,
                 "query_id": label.query_id,
-                "judgement": label.judgement,
+                "judgement": label.judgement.answer,
                 "labeller": label.labeller,
                 "created": label.created,
             },

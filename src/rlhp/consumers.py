@@ -1,0 +1,77 @@
+"""How r̂ reaches the agent: the seam between the reward model and the RL algorithm.
+
+* :class:`PerStepReward` (every algorithm): :class:`~rlhp.reward_wrapper.LearnedRewardVecEnv`
+  computes r̂ at each env step from the current reward model; a new version applies from the
+  next step (between rollouts, see :mod:`rlhp.callbacks`).
+* :class:`ReplayRelabel` (off-policy algorithms): in addition, when a new reward version arrives,
+  every transition already in the replay buffer gets the new r̂ (PEBBLE, Lee et al. 2021), so
+  the critic never learns from rewards of old versions.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+from rlhp.reward import RewardModel
+
+# Transitions relabelled per r̂ call: bounds the memory of one batch of features.
+RELABEL_BATCH = 65_536
+
+
+class RewardConsumer(Protocol):
+    def on_new_version(self, model: RewardModel, agent: BaseAlgorithm) -> None:
+        """A new reward-model version is in ``model``."""
+        ...
+
+
+class PerStepReward:
+    """r̂ is computed per step by the reward wrapper; nothing else to update."""
+
+    def on_new_version(self, model: RewardModel, agent: BaseAlgorithm) -> None:
+        return None
+
+
+class ReplayRelabel:
+    """Give every stored transition of an off-policy agent the newest r̂."""
+
+    def __init__(self) -> None:
+        self.relabels = 0
+
+    def on_new_version(self, model: RewardModel, agent: BaseAlgorithm) -> None:
+        if not isinstance(agent, OffPolicyAlgorithm):
+            raise TypeError(f"{type(agent).__name__} has no replay buffer to relabel")
+        relabel_buffer(agent, model)
+        self.relabels += 1
+
+
+def relabel_buffer(agent: OffPolicyAlgorithm, model: RewardModel) -> int:
+    """Recompute the rewards of every transition in ``agent``'s replay buffer; returns how many.
+
+    The buffer holds the raw observations (SB3 keeps the un-normalised ones beside VecNormalize)
+    and, for Box action spaces, actions scaled to [−1, 1]: they are unscaled before r̂, which
+    was learned on the env's own actions.
+    """
+    buf = agent.replay_buffer
+    assert buf is not None, "the agent has no replay buffer"
+    n = buf.buffer_size if buf.full else buf.pos
+    if n == 0:
+        return 0
+    obs = buf.observations[:n]  # (n, n_envs, *obs_shape)
+    actions = buf.actions[:n]
+    space = agent.action_space
+    if isinstance(space, gym.spaces.Box):
+        low, high = space.low, space.high
+        actions = low + (actions + 1.0) * 0.5 * (high - low)
+    flat_obs = obs.reshape(-1, *obs.shape[2:])
+    flat_act = actions.reshape(n * obs.shape[1], *actions.shape[2:])
+    rewards = np.empty(len(flat_obs), dtype=np.float32)
+    for start in range(0, len(flat_obs), RELABEL_BATCH):
+        stop = start + RELABEL_BATCH
+        rewards[start:stop] = model.predict(flat_obs[start:stop], flat_act[start:stop])
+    buf.rewards[:n] = rewards.reshape(n, obs.shape[1])
+    return len(rewards)

@@ -1,0 +1,64 @@
+"""The preference likelihood and its regulariser (paper §2.2.3)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+
+def preference_loss(
+    returns_left: torch.Tensor,
+    returns_right: torch.Tensor,
+    mu_left: torch.Tensor,
+    random_answer_prob: float,
+) -> torch.Tensor:
+    """Bradley–Terry cross-entropy with a chance that the teacher answered at random.
+
+    ``P̂[σ¹ ≻ σ²] = (1 − ε) · σ(R̂¹ − R̂²) + ε/2`` and the loss is
+    ``−(μ₁ log P̂[σ¹ ≻ σ²] + μ₂ log P̂[σ² ≻ σ¹])`` averaged over pairs (paper §2.2.3; ε = 0.1).
+    Inputs may carry a leading member dimension; the mean is over everything. A judgement over
+    more than two segments enters as the pairs it orders (:meth:`rlhp.feedback.Judgement.pairs`).
+    """
+    z = returns_left - returns_right
+    eps = random_answer_prob
+    if eps > 0:
+        log_half_eps = math.log(eps / 2)
+        log_p_left = torch.logaddexp(math.log1p(-eps) + F.logsigmoid(z), torch.tensor(log_half_eps))
+        log_p_right = torch.logaddexp(
+            math.log1p(-eps) + F.logsigmoid(-z), torch.tensor(log_half_eps)
+        )
+    else:
+        log_p_left, log_p_right = F.logsigmoid(z), F.logsigmoid(-z)
+    return -(mu_left * log_p_left + (1 - mu_left) * log_p_right).mean()
+
+
+class AdaptiveL2:
+    """Keeps validation loss within ``band`` × training loss by scaling the L2 weight.
+
+    Paper §2.2.3: "ℓ2 regularization ... adapted to keep the validation loss between 1.1 and 1.5
+    times the training loss". Too high a ratio means overfitting: more weight decay.
+    """
+
+    def __init__(
+        self,
+        value: float,
+        band: tuple[float, float] = (1.1, 1.5),
+        factor: float = 1.5,
+        bounds: tuple[float, float] = (1e-7, 10.0),
+    ) -> None:
+        self.value = value
+        self.band = band
+        self.factor = factor
+        self.bounds = bounds
+
+    def update(self, train_loss: float, val_loss: float) -> float:
+        if self.value <= 0 or not (train_loss > 0 and math.isfinite(val_loss)):
+            return self.value
+        ratio = val_loss / train_loss
+        if ratio > self.band[1]:
+            self.value = min(self.value * self.factor, self.bounds[1])
+        elif ratio < self.band[0]:
+            self.value = max(self.value / self.factor, self.bounds[0])
+        return self.value

@@ -1,0 +1,310 @@
+"""The reward model: r̂(o, a) behind one interface, and the paper's ensemble that implements it.
+
+:class:`RewardModel` is what the rest of rlhp sees: r̂ for a batch of steps, each member's return
+of a segment (for query selection), fitting on pairwise targets, normalisation and persistence.
+:class:`EnsembleRewardModel` is the paper's (§2.2.3, A.1): ``k`` members, each fitted on a
+bootstrap resample of the labels and normalised on its own, r̂ their mean. The network inside it
+is any :class:`~rlhp.reward.nets.EnsembleNetwork`; build models with
+:func:`rlhp.reward.make_reward_model`, the one place that chooses the network.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from rlhp.config import RewardFitConfig
+from rlhp.reward.data import PreferenceData
+from rlhp.reward.features import FeatureEncoder
+from rlhp.reward.losses import AdaptiveL2, preference_loss
+from rlhp.reward.nets import EnsembleNetwork
+from rlhp.segments import Segment
+
+
+@dataclass
+class FitResult:
+    train_loss: float
+    val_loss: float
+    val_accuracy: float
+    l2: float
+    n_train: int
+    n_val: int
+    steps: int
+
+
+class RewardModel(ABC):
+    """r̂(o, a) learned from judgements; ``k`` members (1 without an ensemble)."""
+
+    k: int
+    fits: int
+    reward_std: float
+
+    @abstractmethod
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Normalised r̂ for a batch of steps ``(B, ...)`` → ``(B,)`` float32."""
+
+    @abstractmethod
+    def member_returns(self, segments: list[Segment]) -> np.ndarray:
+        """Each member's normalised return of each segment, ``(k, N)``."""
+
+    @abstractmethod
+    def fit(self, data: PreferenceData, epochs: int, max_steps: int | None = None) -> FitResult:
+        """Fit on pairwise targets; ``epochs`` passes or ``max_steps`` minibatches."""
+
+    @abstractmethod
+    def accuracy(self, data: PreferenceData, idx: np.ndarray | None = None) -> float:
+        """Share of strict targets in ``idx`` the ensemble-mean r̂ agrees with."""
+
+    @abstractmethod
+    def update_normalization(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        """Normalise r̂ over these steps (mean 0, std ``reward_std``; paper A.1, A.2)."""
+
+    @abstractmethod
+    def save(self, path: str | Path) -> None: ...
+
+    @abstractmethod
+    def load(self, path: str | Path) -> None: ...
+
+    def predicted_returns(self, segments: list[Segment]) -> np.ndarray:
+        """The ensemble's return (mean of normalised members) of each segment, ``(N,)``."""
+        return self.member_returns(segments).mean(0)
+
+    def __call__(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self.predict(obs, actions)
+
+
+class EnsembleRewardModel(RewardModel):
+    """An ensemble of reward networks with per-member normalisation (paper §2.2.3, A.1).
+
+    Args:
+        net: the members, evaluated together (``(k, B, d)`` → ``(k, B)``).
+        encoder: turns observations and actions into the network's input.
+        cfg: fitting hyperparameters (paper defaults).
+        reward_std: the standard deviation each member's output is normalised to (1 for
+            MuJoCo, 0.05 for Atari in the paper).
+        seed: seeds the bootstrap resamples and minibatch order.
+    """
+
+    def __init__(
+        self,
+        net: EnsembleNetwork,
+        encoder: FeatureEncoder,
+        cfg: RewardFitConfig,
+        reward_std: float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        self.cfg = cfg
+        self.reward_std = reward_std
+        self.encoder = encoder
+        self.net = net
+        self.k = cfg.ensemble_size
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        self.l2 = AdaptiveL2(cfg.l2_init, (cfg.l2_band[0], cfg.l2_band[1]))
+        self.rng = np.random.default_rng(seed)
+        d = encoder.dim
+        # Input standardisation (from the data of the first fit on), output normalisation.
+        self.in_mean = torch.zeros(d)
+        self.in_std = torch.ones(d)
+        self.out_mean = torch.zeros(self.k)
+        self.out_std = torch.ones(self.k)
+        self.fits = 0
+        self._fast: Any = None
+
+    # -- prediction ---------------------------------------------------------------------------
+
+    def _raw(self, features: torch.Tensor) -> torch.Tensor:
+        return self.net((features - self.in_mean) / self.in_std)
+
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Normalised ensemble-mean r̂; runs on every env step, through the network's NumPy
+        fast path where it has one (:class:`~rlhp.reward.nets.FusedMLP`)."""
+        fused = getattr(self.net, "fused", None)
+        if self._fast is None and fused is not None:
+            self._fast = fused(
+                self.in_mean, self.in_std, self.out_mean, self.out_std, self.reward_std
+            )
+        if self._fast is not None:
+            return self._fast(self.encoder.numpy(obs, actions))
+        return self.predict_torch(obs, actions)
+
+    @torch.no_grad()
+    def predict_torch(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """:meth:`predict` through the network's own forward pass (no fast path)."""
+        self.net.eval()
+        raw = self._raw(self.encoder(obs, actions))  # (k, B)
+        norm = (raw - self.out_mean[:, None]) / self.out_std[:, None] * self.reward_std
+        return norm.mean(0).numpy().astype(np.float32)
+
+    def _changed(self) -> None:
+        """Weights or normalisation changed: the fast path's copy is stale."""
+        self._fast = None
+
+    @torch.no_grad()
+    def member_returns(self, segments: list[Segment]) -> np.ndarray:
+        self.net.eval()
+        obs = np.stack([s.obs for s in segments])
+        act = np.stack([s.actions for s in segments])
+        n, length = obs.shape[:2]
+        raw = self._raw(self.encoder(obs, act).reshape(n * length, -1)).reshape(self.k, n, length)
+        norm = (raw - self.out_mean[:, None, None]) / self.out_std[:, None, None]
+        return (norm * self.reward_std).sum(-1).numpy()
+
+    # -- fitting ------------------------------------------------------------------------------
+
+    def _returns(self, obs: np.ndarray, act: np.ndarray, per_member: bool) -> torch.Tensor:
+        """Raw segment returns ``(k, B)``; ``obs (k, B, L, ...)`` per member or ``(B, L, ...)``."""
+        feats = (self.encoder(obs, act) - self.in_mean) / self.in_std
+        if not per_member:
+            b, length = feats.shape[:2]
+            return self.net(feats.reshape(b * length, -1)).reshape(self.k, b, length).sum(-1)
+        k, b, length = feats.shape[:3]
+        return self.net(feats.reshape(k, b * length, -1)).reshape(k, b, length).sum(-1)
+
+    def _loss(self, data: PreferenceData, idx: np.ndarray, per_member: bool) -> torch.Tensor:
+        """Loss on pairs ``idx``: ``(k, B)`` (one batch per member) or ``(B,)`` (shared)."""
+        rl = self._returns(data.obs_left[idx], data.act_left[idx], per_member)
+        rr = self._returns(data.obs_right[idx], data.act_right[idx], per_member)
+        if self.cfg.loss == "target":
+            # Ablation "target" (paper §3.3): regress the segment return onto the true one.
+            tl = torch.as_tensor(data.true_left[idx])
+            tr = torch.as_tensor(data.true_right[idx])
+            return 0.5 * (F.mse_loss(rl, tl.expand_as(rl)) + F.mse_loss(rr, tr.expand_as(rr)))
+        mu = torch.as_tensor(data.mu_left[idx])
+        return preference_loss(rl, rr, mu.expand_as(rl), self.cfg.random_answer_prob)
+
+    def _set_input_stats(self, data: PreferenceData) -> None:
+        feats = torch.cat(
+            [
+                self.encoder(data.obs_left, data.act_left).reshape(-1, self.encoder.dim),
+                self.encoder(data.obs_right, data.act_right).reshape(-1, self.encoder.dim),
+            ]
+        )
+        self.in_mean = feats.mean(0)
+        self.in_std = feats.std(0).clamp_min(1e-3)
+
+    def _member_sets(self, train_idx: np.ndarray) -> np.ndarray:
+        """Each member's training set: a bootstrap resample (paper §2.2.3), or all of it."""
+        n = len(train_idx)
+        if self.cfg.bootstrap and self.k > 1:
+            return np.stack([self.rng.choice(train_idx, n, replace=True) for _ in range(self.k)])
+        return np.stack([train_idx] * self.k)
+
+    def fit(self, data: PreferenceData, epochs: int, max_steps: int | None = None) -> FitResult:
+        train_idx = np.flatnonzero(~data.is_val)
+        val_idx = np.flatnonzero(data.is_val)
+        if len(train_idx) == 0:  # too few labels to hold any out: train on all of them
+            train_idx, val_idx = np.arange(len(data)), np.arange(0)
+        if self.fits == 0:
+            self._set_input_stats(data)
+        n = len(train_idx)
+        member_sets = self._member_sets(train_idx)
+        bs = min(self.cfg.batch_size, n)
+        steps = 0
+        self.net.train()
+        for _ in range(epochs):
+            if max_steps is not None and steps >= max_steps:
+                break
+            order = np.stack([self.rng.permutation(row) for row in member_sets])
+            for start in range(0, n, bs):
+                if max_steps is not None and steps >= max_steps:
+                    break
+                loss = self._loss(data, order[:, start : start + bs], per_member=True)
+                if self.l2.value > 0:
+                    loss = loss + self.l2.value * self.net.l2() / max(n, 1)
+                self.optimizer.zero_grad()
+                loss.backward()
+                self.optimizer.step()
+                steps += 1
+        self.fits += 1
+        self._changed()
+        train_loss, val_loss = self._eval_loss(data, train_idx), self._eval_loss(data, val_idx)
+        if self.cfg.adaptive_l2 and len(val_idx):
+            self.l2.update(train_loss, val_loss)
+        return FitResult(
+            train_loss=train_loss,
+            val_loss=val_loss,
+            val_accuracy=self.accuracy(data, val_idx),
+            l2=self.l2.value,
+            n_train=len(train_idx),
+            n_val=len(val_idx),
+            steps=steps,
+        )
+
+    @torch.no_grad()
+    def _eval_loss(self, data: PreferenceData, idx: np.ndarray) -> float:
+        if len(idx) == 0:
+            return float("nan")
+        self.net.eval()
+        return float(self._loss(data, idx, per_member=False))
+
+    @torch.no_grad()
+    def accuracy(self, data: PreferenceData, idx: np.ndarray | None = None) -> float:
+        idx = np.arange(len(data)) if idx is None else idx
+        idx = idx[data.mu_left[idx] != 0.5]
+        if len(idx) == 0:
+            return float("nan")
+        self.net.eval()
+        rl = self._returns(data.obs_left[idx], data.act_left[idx], False)
+        rr = self._returns(data.obs_right[idx], data.act_right[idx], False)
+        scale = (self.reward_std / self.out_std)[:, None]
+        diff = ((rl - rr) * scale).mean(0).numpy()
+        return float(np.mean((diff > 0) == (data.mu_left[idx] > 0.5)))
+
+    @torch.no_grad()
+    def update_normalization(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        self.net.eval()
+        raw = self._raw(self.encoder(obs, actions))  # (k, B)
+        self.out_mean = raw.mean(1)
+        self.out_std = raw.std(1).clamp_min(1e-6)
+        self._changed()
+
+    # -- persistence --------------------------------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "cfg": asdict(self.cfg),
+            "reward_std": self.reward_std,
+            "net": self.net.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "l2": self.l2.value,
+            "in_mean": self.in_mean,
+            "in_std": self.in_std,
+            "out_mean": self.out_mean,
+            "out_std": self.out_std,
+            "fits": self.fits,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.l2.value = state["l2"]
+        self.in_mean, self.in_std = state["in_mean"], state["in_std"]
+        self.out_mean, self.out_std = state["out_mean"], state["out_std"]
+        self.fits = state["fits"]
+        self.rng.bit_generator.state = state["rng"]
+        self._changed()
+
+    def save(self, path: str | Path) -> None:
+        """Write atomically: a reader never sees a half-written file."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        torch.save(self.state(), buf)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    def load(self, path: str | Path) -> None:
+        self.load_state(torch.load(path, weights_only=False))

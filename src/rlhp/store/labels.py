@@ -1,0 +1,129 @@
+"""The labels table: every judgement, durable when the call that adds it returns."""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+
+from rlhp.feedback import Judgement
+from rlhp.store.queries import QueryTable
+from rlhp.store.records import (
+    AlreadyAnswered,
+    InvalidJudgement,
+    Label,
+    NotLeased,
+    UnknownQuery,
+)
+
+
+class LabelTable(QueryTable):
+    def add_label(
+        self,
+        query_id: int,
+        judgement: Judgement,
+        labeller: str,
+        require_lease: bool = False,
+    ) -> Label:
+        """Record a judgement; durable when this returns.
+
+        Sending the same judgement again for the same query and labeller returns the existing
+        label and changes nothing.
+
+        Raises:
+            UnknownQuery: no query has this id.
+            InvalidJudgement: the judgement is over a different number of segments than the
+                query shows.
+            AlreadyAnswered: the query has all the answers it wants, or this labeller answered
+                it differently.
+            NotLeased: with ``require_lease``, the labeller's lease is missing or expired.
+        """
+        if not isinstance(judgement, Judgement):
+            raise TypeError(
+                f"a label's judgement is a rlhp.feedback.Judgement, got {type(judgement).__name__}"
+                " (Judgement.from_answer turns a two-clip answer into one)"
+            )
+        now = time.time()
+        with self._write() as c:
+            q = c.execute("SELECT * FROM queries WHERE id=?", (int(query_id),)).fetchone()
+            if q is None:
+                raise UnknownQuery(f"unknown query {query_id}")
+            shown = tuple(
+                int(r["segment_id"])
+                for r in c.execute(
+                    "SELECT segment_id FROM query_segments WHERE query_id=? ORDER BY position",
+                    (int(query_id),),
+                )
+            )
+            if judgement.n != len(shown):
+                raise InvalidJudgement(
+                    f"query {query_id} shows {len(shown)} segments; the judgement is over "
+                    f"{judgement.n}"
+                )
+            mine = c.execute(
+                "SELECT * FROM labels WHERE query_id=? AND labeller=?", (int(query_id), labeller)
+            ).fetchone()
+            if mine is not None:
+                given = Judgement.from_json(mine["tiers"])
+                if given == judgement:
+                    return self._label(mine, shown)
+                raise AlreadyAnswered(
+                    f"query {query_id} was already answered {str(given)!r} by {labeller}"
+                )
+            if q["status"] == "answered":
+                raise AlreadyAnswered(f"query {query_id} is already answered")
+            if require_lease:
+                lease = c.execute(
+                    "SELECT expires FROM leases WHERE query_id=? AND labeller=?",
+                    (int(query_id), labeller),
+                ).fetchone()
+                if lease is None or lease["expires"] <= now:
+                    raise NotLeased(f"query {query_id} is not leased to {labeller} (expired?)")
+            cur = c.execute(
+                "INSERT INTO labels(query_id, tiers, labeller, created) VALUES (?, ?, ?, ?)",
+                (int(query_id), judgement.to_json(), labeller, now),
+            )
+            c.execute(
+                "DELETE FROM leases WHERE query_id=? AND labeller=?", (int(query_id), labeller)
+            )
+            n = c.execute(
+                "SELECT COUNT(*) AS n FROM labels WHERE query_id=?", (int(query_id),)
+            ).fetchone()["n"]
+            if n >= q["answers_wanted"]:
+                c.execute("UPDATE queries SET status='answered' WHERE id=?", (int(query_id),))
+            row = c.execute("SELECT * FROM labels WHERE id=?", (cur.lastrowid,)).fetchone()
+            return self._label(row, shown)
+
+    @staticmethod
+    def _label(row: sqlite3.Row, segment_ids: tuple[int, ...]) -> Label:
+        return Label(
+            id=int(row["id"]),
+            query_id=int(row["query_id"]),
+            segment_ids=segment_ids,
+            judgement=Judgement.from_json(row["tiers"]),
+            labeller=row["labeller"],
+            created=float(row["created"]),
+        )
+
+    def labels(self, after_id: int = 0) -> list[Label]:
+        """All labels with id greater than ``after_id``, oldest first."""
+        rows = self._read(
+            "SELECT b.*, s.segment_id FROM labels b JOIN query_segments s ON s.query_id=b.query_id "
+            "WHERE b.id>? ORDER BY b.id, s.position",
+            (int(after_id),),
+        )
+        out: list[Label] = []
+        shown: list[int] = []
+        for k, row in enumerate(rows):  # one row per label and position shown
+            shown.append(int(row["segment_id"]))
+            if k + 1 == len(rows) or rows[k + 1]["id"] != row["id"]:
+                out.append(self._label(row, tuple(shown)))
+                shown = []
+        return out
+
+    def count_labels(self) -> int:
+        return int(self._read("SELECT COUNT(*) AS n FROM labels")[0]["n"])
+
+    def count_labels_by(self, labeller: str) -> int:
+        """How many labels ``labeller`` has given."""
+        rows = self._read("SELECT COUNT(*) AS n FROM labels WHERE labeller=?", (labeller,))
+        return int(rows[0]["n"])

@@ -1,0 +1,159 @@
+"""The queries table (with each query's segments) and the leases on them."""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+from rlhp.store.base import StoreBase
+from rlhp.store.records import Query, _rowid
+
+
+class QueryTable(StoreBase):
+    # -- queries ------------------------------------------------------------------------------
+
+    def add_queries(
+        self,
+        groups: Sequence[Sequence[int]],
+        scores: Sequence[float] | np.ndarray | None,
+        selector: str,
+        env_step: int,
+        answers_wanted: int = 1,
+    ) -> list[int]:
+        """Record the queries chosen by a selector; returns their ids.
+
+        Args:
+            groups: for each query, the ids of the segments it shows (2 or more), in the order
+                they are shown; a :class:`~rlhp.feedback.Judgement` of it refers to positions in
+                this order.
+            scores: the selector's score of each query, or ``None``.
+            selector: the selector's name.
+            env_step: the policy's env step when the queries were chosen.
+            answers_wanted: how many labellers should answer each query.
+        """
+        groups = [tuple(int(i) for i in group) for group in groups]
+        short = [g for g in groups if len(g) < 2]
+        if short:
+            raise ValueError(f"a query shows at least 2 segments, got {list(short[0])}")
+        now = time.time()
+        ids = []
+        with self._write() as c:
+            for k, group in enumerate(groups):
+                score = None if scores is None else float(scores[k])
+                cur = c.execute(
+                    "INSERT INTO queries(score, selector, env_step, answers_wanted, created) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    (score, selector, int(env_step), answers_wanted, now),
+                )
+                query_id = _rowid(cur)
+                c.executemany(
+                    "INSERT INTO query_segments(query_id, position, segment_id) VALUES (?, ?, ?)",
+                    [(query_id, position, seg) for position, seg in enumerate(group)],
+                )
+                ids.append(query_id)
+        return ids
+
+    def _segments_of(self, query_ids: Iterable[int]) -> dict[int, tuple[int, ...]]:
+        """Each query's segment ids, in the order shown."""
+        wanted = sorted({int(q) for q in query_ids})
+        found: dict[int, list[int]] = {q: [] for q in wanted}
+        for start in range(0, len(wanted), 500):
+            chunk = wanted[start : start + 500]
+            marks = ",".join("?" * len(chunk))
+            rows = self._read(
+                "SELECT query_id, segment_id FROM query_segments "
+                f"WHERE query_id IN ({marks}) ORDER BY query_id, position",
+                chunk,
+            )
+            for row in rows:
+                found[int(row["query_id"])].append(int(row["segment_id"]))
+        return {q: tuple(ids) for q, ids in found.items()}
+
+    def _queries(self, rows: Sequence[sqlite3.Row]) -> list[Query]:
+        segments = self._segments_of(int(r["id"]) for r in rows)
+        return [
+            Query(
+                id=int(row["id"]),
+                segment_ids=segments[int(row["id"])],
+                score=row["score"],
+                selector=row["selector"],
+                env_step=int(row["env_step"]),
+                answers_wanted=int(row["answers_wanted"]),
+                status=row["status"],
+            )
+            for row in rows
+        ]
+
+    def get_query(self, query_id: int) -> Query | None:
+        rows = self._read("SELECT * FROM queries WHERE id=?", (int(query_id),))
+        return self._queries(rows)[0] if rows else None
+
+    def pending_queries(self) -> list[Query]:
+        return self._queries(self._read("SELECT * FROM queries WHERE status='pending' ORDER BY id"))
+
+    def count_queries(self, status: str | None = None) -> int:
+        if status is None:
+            return int(self._read("SELECT COUNT(*) AS n FROM queries")[0]["n"])
+        return int(
+            self._read("SELECT COUNT(*) AS n FROM queries WHERE status=?", (status,))[0]["n"]
+        )
+
+    def lease_query(
+        self, labeller: str, lease_seconds: float, n_segments: int | None = None
+    ) -> Query | None:
+        """Lease the oldest pending query this labeller has not answered and nobody else holds.
+
+        A query that wants ``k`` answers can be leased by up to ``k`` labellers at once. A lease
+        that expires returns the query to the pool. A labeller who already holds a live lease gets
+        that query back (a page reload does not grab a second one). With ``n_segments``, only
+        queries that show that many segments are leased (the page shows two).
+        """
+        now = time.time()
+        shows = (
+            ""
+            if n_segments is None
+            else "AND (SELECT COUNT(*) FROM query_segments s WHERE s.query_id=q.id) = ? "
+        )
+        size: tuple[int, ...] = () if n_segments is None else (int(n_segments),)
+        with self._write() as c:
+            held = c.execute(
+                "SELECT q.* FROM leases l JOIN queries q ON q.id = l.query_id "
+                f"WHERE l.labeller=? AND l.expires>? AND q.status='pending' {shows}"
+                "ORDER BY q.id LIMIT 1",
+                (labeller, now, *size),
+            ).fetchone()
+            if held is not None:
+                c.execute(
+                    "UPDATE leases SET expires=? WHERE query_id=? AND labeller=?",
+                    (now + lease_seconds, held["id"], labeller),
+                )
+                row = held
+            else:
+                row = c.execute(
+                    "SELECT q.* FROM queries q WHERE q.status='pending' "
+                    "AND NOT EXISTS "
+                    "  (SELECT 1 FROM labels b WHERE b.query_id=q.id AND b.labeller=?) "
+                    "AND (SELECT COUNT(*) FROM labels b WHERE b.query_id=q.id) "
+                    "  + (SELECT COUNT(*) FROM leases l WHERE l.query_id=q.id AND l.expires>?) "
+                    f"  < q.answers_wanted {shows}"
+                    "ORDER BY q.id LIMIT 1",
+                    (labeller, now, *size),
+                ).fetchone()
+                if row is None:
+                    return None
+                c.execute(
+                    "INSERT INTO leases(query_id, labeller, expires) VALUES (?, ?, ?) "
+                    "ON CONFLICT(query_id, labeller) DO UPDATE SET expires=excluded.expires",
+                    (row["id"], labeller, now + lease_seconds),
+                )
+            return self._queries([row])[0]
+
+    # -- for the labelling server ---------------------------------------------------------------
+
+    def count_live_leases(self) -> int:
+        """How many leases have not expired (queries being shown to labellers now)."""
+        rows = self._read("SELECT COUNT(*) AS n FROM leases WHERE expires>?", (time.time(),))
+        return int(rows[0]["n"])

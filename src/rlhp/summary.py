@@ -1,0 +1,71 @@
+"""The summary of a finished run (``summary.json``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rlhp.checkpoints import RunState
+from rlhp.config import TrainConfig
+from rlhp.fitting import RewardFitter, reward_true_correlation
+from rlhp.store import Store
+
+
+def _none_if_nan(x: float | None) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def build_summary(
+    cfg: TrainConfig,
+    state: RunState,
+    returns: np.ndarray,
+    random_returns: np.ndarray,
+    wall: float,
+    store: Store,
+    fitter: RewardFitter | None,
+) -> dict[str, Any]:
+    """Everything a reader of the run wants first; ``fitter`` is ``None`` on the true reward."""
+    learned = cfg.reward == "learned"
+    policy_seconds = state.policy_seconds or 0.0
+    summary: dict[str, Any] = {
+        "mode": "sync" if cfg.sync or not learned else "async",
+        "env": cfg.env_id,
+        "algo": cfg.algo,
+        "reward": cfg.reward,
+        "seed": cfg.seed,
+        "teacher": cfg.teacher if learned else None,
+        "selection": cfg.selection if learned else None,
+        "ablation": cfg.ablation,
+        "labels_budget": cfg.labels if learned else 0,
+        "env_steps": state.env_steps,
+        "steps_budget": cfg.steps,
+        "labels_used": store.count_labels() if learned else 0,
+        "true_return": float(returns.mean()),
+        "true_return_std": float(returns.std()),
+        "random_return": float(random_returns.mean()),
+        "wall_seconds": round(wall, 2),
+        "eval_seconds": round(state.eval_seconds, 2),
+        # Time from the start to the policy's last step, evaluations left out.
+        "policy_seconds": round(policy_seconds, 2),
+        # Training throughput: env steps over policy_seconds. The wait for the last labels
+        # and fit after the last step is in wall_seconds, not here.
+        "env_steps_per_second": round(state.env_steps / max(policy_seconds, 1e-9), 1),
+        "reward_val_accuracy": None,
+        "reward_true_correlation": None,
+    }
+    if fitter is not None:
+        model = fitter.model
+        data = fitter.dataset()
+        if data is not None:
+            summary["reward_val_accuracy"] = _none_if_nan(
+                model.accuracy(data, np.flatnonzero(data.is_val))
+            )
+        used = fitter.labelled_segment_ids()
+        held_out = [s for s in store.recent_segments(cfg.pool_size) if s.id not in used]
+        summary["reward_true_correlation"] = _none_if_nan(
+            reward_true_correlation(model, held_out[-500:])
+        )
+        latest = store.latest_model()
+        summary["reward_model_version"] = latest["version"] if latest else None
+    return summary
