@@ -20,9 +20,6 @@ fi
 . .venv/bin/activate
 pip install -q --upgrade pip
 pip install -q "torch==2.13.0"
-# rl-baselines3-zoo's tuned hyperparameters for envs without a preset (read by rlhp.zoo): only its
-# data files are needed, so none of its own dependencies.
-pip install -q --no-deps "rl_zoo3>=2.3,<3"
 if [ "$want" = "test" ]; then
   pip install -q -e ".[test]"
   if [ -f .ci/pip-test-extras.txt ]; then
@@ -31,3 +28,7 @@ if [ "$want" = "test" ]; then
 else
   pip install -q -e .
 fi
+# rl-baselines3-zoo's tuned hyperparameters for envs without a preset (read by rlhp.zoo): only its
+# data files are needed, so none of its own dependencies. Last, so that no later pip
+# install reports its missing ones.
+pip install -q --no-deps "rl_zoo3>=2.3,<3"
