@@ -16,6 +16,7 @@ from rlhp.web.clips import (
     ClipRenderer,
     clip_fps,
     frame_indices,
+    segment_digest,
     sprite_sheet,
 )
 from segment_helpers import step_segment
@@ -83,9 +84,32 @@ def test_clips_are_cached_on_disk(renderer: ClipRenderer, tmp_path: Path) -> Non
         again.close()
     assert sprite.stat().st_mtime_ns == stamp
     assert sorted(p.name for p in (tmp_path / "clips").iterdir()) == [
-        "segment-1.jpg",
+        first.name,
         "segment-1.json",
     ]
+    assert first.name.startswith("segment-1-") and first.name.endswith(".jpg")
+
+
+def test_the_clip_cache_is_keyed_by_the_segments_content(tmp_path: Path) -> None:
+    """A run directory reused after its store was deleted: segment 1 is another segment now."""
+    old = stepped_segment("CartPole-v1", steps=10, seed=0)
+    new = stepped_segment("CartPole-v1", steps=10, seed=1)
+    assert old.id == new.id == 1
+    renderer = ClipRenderer(tmp_path, "CartPole-v1", size=64)
+    try:
+        first = renderer.clip(old)
+    finally:
+        renderer.close()
+    again = ClipRenderer(tmp_path, "CartPole-v1", size=64)
+    try:
+        assert again.cached(1, segment_digest(old)) == first
+        assert again.cached(1, segment_digest(new)) is None
+        second = again.clip(new)
+    finally:
+        again.close()
+    assert not np.array_equal(old.obs, new.obs)
+    assert second.name != first.name  # a new URL: no browser shows the old sprite for it
+    assert (tmp_path / "clips" / second.name).is_file()
 
 
 def test_segment_without_state_is_an_honest_plot(tmp_path: Path) -> None:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+from rlhp.errors import RlhpError
 
 if TYPE_CHECKING:
     from rlhp.training import Run
@@ -51,6 +54,38 @@ class Evaluate(_RunCallback):
         return True
 
 
+class RecordVideo(_RunCallback):
+    """A short clip of the current policy every ``video_every`` env steps: ``videos/step-N.mp4``
+    and TensorBoard's images. Its env is its own, seeded apart from the run's, and the same at
+    every clip (so the clips show the behaviour change, not new start states); the policy acts
+    deterministically. The run draws nothing from its own generators for it."""
+
+    def _init_callback(self) -> None:
+        every = self.run.cfg.video_every
+        self.next_clip = None if every is None else (self.run.state.env_steps // every + 1) * every
+
+    def _on_step(self) -> bool:
+        every, steps = self.run.cfg.video_every, self.run.state.env_steps
+        if every is None or self.next_clip is None or steps < self.next_clip:
+            return True
+        from rlhp.api import fresh_seed
+        from rlhp.video import training_clip
+
+        run = self.run
+        path = run.rundir.videos / f"step-{steps:010d}.mp4"
+        reward_fn = run.model.predict if run.model is not None else None
+        try:
+            training_clip(
+                run.preset, run._act, reward_fn, path, fresh_seed(run.cfg), self.model.logger, steps
+            )
+        except RlhpError as exc:  # no renderer here: the run matters more than its clips
+            warnings.warn(f"--video-every: {exc}; no more clips in this run", stacklevel=1)
+            self.next_clip = None
+            return True
+        self.next_clip = (steps // every + 1) * every
+        return True
+
+
 class Checkpoint(_RunCallback):
     def _on_step(self) -> bool:
         state = self.run.state
@@ -68,7 +103,14 @@ class StepBudget(_RunCallback):
 
 
 def run_callbacks(run: Run) -> CallbackList:
-    """In this order: steps, asking and fitting, evaluation, checkpoint, budget."""
+    """In this order: steps, asking and fitting, evaluation, video, checkpoint, budget."""
     return CallbackList(
-        [TrackSteps(run), Coordinate(run), Evaluate(run), Checkpoint(run), StepBudget(run)]
+        [
+            TrackSteps(run),
+            Coordinate(run),
+            Evaluate(run),
+            RecordVideo(run),
+            Checkpoint(run),
+            StepBudget(run),
+        ]
     )

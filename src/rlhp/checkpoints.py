@@ -1,15 +1,21 @@
 """Checkpoints: the run state, the agent, its normaliser and the reward model, written whole.
 
-A checkpoint is a directory ``checkpoints/step-NNNNNNNNNN`` written under a temporary name and
-renamed into place, then named in ``checkpoints/LATEST`` (an atomic replace), so a crash at any
-moment leaves the previous checkpoint or the new one, never half of one.
+A checkpoint is a directory ``checkpoints/step-NNNNNNNNNN``. It is written under a temporary name,
+every file and the directory fsynced, then renamed into place and the parent fsynced (so it is on
+disk, not only in the page cache, when a power loss comes), and named in ``checkpoints/LATEST``.
+Its ``MANIFEST.json``, written last, lists each file's size and SHA-256. The last two checkpoints
+are kept: a resume takes the newest one that reads back whole and falls back to the one before
+if the newest is truncated or missing a file (and says so).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
+import sys
+import zipfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -18,6 +24,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from rlhp.durable import atomic_write_text, fsync_dir, fsync_tree
 from rlhp.reward import RewardModel
 from rlhp.rundir import RunDir
 
@@ -62,13 +69,16 @@ class RunState:
         return cls(**{k: v for k, v in data.items() if k in known})
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+class UnreadableCheckpoint(Exception):
+    """A checkpoint that does not read back whole (the reason is the message)."""
 
 
 class Checkpoints:
@@ -80,6 +90,10 @@ class Checkpoints:
     REWARD = "reward.pt"
     STATE = "state.json"
 
+    MANIFEST = "MANIFEST.json"
+    # The last two are kept: if the newest does not read back, the one before still does.
+    KEEP = 2
+
     def __init__(self, rundir: RunDir) -> None:
         self.root = rundir.checkpoints
 
@@ -90,10 +104,10 @@ class Checkpoints:
         train_env: VecEnv,
         model: RewardModel | None,
     ) -> Path:
-        """Write a complete checkpoint at ``state.env_steps``; older ones are removed."""
+        """Write a complete, durable checkpoint at ``state.env_steps``; keep the last two."""
         self.root.mkdir(exist_ok=True)
         name = f"step-{state.env_steps:010d}"
-        final, tmp = self.root / name, self.root / (name + ".tmp")
+        final, tmp, old = (self.root / n for n in (name, name + ".tmp", name + ".old"))
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         agent.save(tmp / self.POLICY)
@@ -105,20 +119,83 @@ class Checkpoints:
         if model is not None:
             model.save(tmp / self.REWARD)
         (tmp / self.STATE).write_text(state.to_json())
+        manifest = {
+            f.name: {"size": f.stat().st_size, "sha256": _sha256(f)} for f in sorted(tmp.iterdir())
+        }
+        (tmp / self.MANIFEST).write_text(json.dumps(manifest, indent=1))
+        fsync_tree(tmp)
         if final.exists():
-            shutil.rmtree(final)
+            # A checkpoint of the same step (a resumed run that saves again): move it aside
+            # rather than delete it first, so one of the two is on disk at every moment.
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(final, old)
         os.replace(tmp, final)
-        _atomic_write(self.root / "LATEST", name)
-        for old in self.root.iterdir():
-            if old.is_dir() and old.name != name:
-                shutil.rmtree(old, ignore_errors=True)
+        fsync_dir(self.root)
+        atomic_write_text(self.root / "LATEST", name)
+        shutil.rmtree(old, ignore_errors=True)
+        keep = self._names()[: self.KEEP]
+        for stale in self.root.iterdir():
+            if stale.is_dir() and stale.name not in keep:
+                shutil.rmtree(stale, ignore_errors=True)
         return final
 
-    def latest(self) -> Path | None:
+    def _names(self) -> list[str]:
+        """Complete checkpoint directories, newest first (LATEST's first if it names one)."""
+        names = sorted(
+            (p.name for p in self.root.iterdir() if p.is_dir() and p.suffix == ""), reverse=True
+        )
         pointer = self.root / "LATEST"
-        if not pointer.exists():
+        if pointer.exists():
+            latest = pointer.read_text().strip()
+            if latest in names:
+                names.remove(latest)
+                names.insert(0, latest)
+        return names
+
+    def latest(self) -> Path | None:
+        """The newest checkpoint that reads back whole (``None`` if there is none).
+
+        Says on stderr which one a resume goes on from, and why it passed over a newer one.
+        """
+        if not self.root.is_dir():
             return None
-        return self.root / pointer.read_text().strip()
+        for name in self._names():
+            ckpt = self.root / name
+            try:
+                self.verify(ckpt)
+            except UnreadableCheckpoint as exc:
+                print(
+                    f"rlhp: checkpoint {name} is unreadable ({exc}); skipping it", file=sys.stderr
+                )
+                continue
+            print(f"rlhp: resuming from checkpoint {name}", file=sys.stderr)
+            return ckpt
+        return None
+
+    def verify(self, ckpt: Path) -> None:
+        """Raise :class:`UnreadableCheckpoint` unless ``ckpt`` reads back as it was written."""
+        manifest_path = ckpt / self.MANIFEST
+        try:
+            if manifest_path.exists():
+                manifest = json.loads(manifest_path.read_text())
+                for file, meta in manifest.items():
+                    path = ckpt / file
+                    if not path.exists():
+                        raise UnreadableCheckpoint(f"{file} is missing")
+                    if path.stat().st_size != meta["size"]:
+                        raise UnreadableCheckpoint(
+                            f"{file} has {path.stat().st_size} bytes, {meta['size']} were written"
+                        )
+                    if _sha256(path) != meta["sha256"]:
+                        raise UnreadableCheckpoint(f"{file} does not match its checksum")
+            else:  # written before checkpoints had a manifest
+                if not zipfile.is_zipfile(ckpt / self.POLICY):
+                    raise UnreadableCheckpoint(f"{self.POLICY} is missing or not a zip file")
+            self.state(ckpt)
+        except UnreadableCheckpoint:
+            raise
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise UnreadableCheckpoint(f"{type(exc).__name__}: {exc}") from exc
 
     def state(self, ckpt: Path) -> RunState:
         return RunState.from_json((ckpt / self.STATE).read_text())

@@ -8,10 +8,10 @@ import sys
 from collections.abc import Sequence
 
 from rlhp import config as C
-from rlhp.errors import RlhpError
+from rlhp.errors import RlhpError, Terminated
 
 # Subcommands that live beside their library module; each module has ``register(subparsers)``.
-_SUBCOMMAND_MODULES = ("rlhp.web.cli", "rlhp.sweep", "rlhp.report")
+_SUBCOMMAND_MODULES = ("rlhp.web.cli", "rlhp.sweep", "rlhp.report", "rlhp.video", "rlhp.inspection")
 
 
 def _integer(text: str) -> int:
@@ -58,6 +58,12 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         help="env steps between checkpoints",
     )
     p.add_argument(
+        "--video-every",
+        type=_integer,
+        default=None,
+        help="env steps between short clips of the policy (RUN_DIR/videos/, TensorBoard)",
+    )
+    p.add_argument(
         "--sync",
         action="store_true",
         help="run policy, queries and fitting in one deterministic process (default: 3 processes)",
@@ -97,6 +103,7 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         segment_steps=args.segment_steps,
         progress=not args.no_progress,
         relabel_replay=args.relabel_replay,
+        video_every=args.video_every,
     )
     if args.max_label_lag is not None:
         if args.max_label_lag < 0:
@@ -154,6 +161,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RlhpError as exc:
         print(f"rlhp: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(
+            "rlhp: terminated by SIGTERM; checkpoint written, continue with --resume",
+            file=sys.stderr,
+        )
+        return 143
     except KeyboardInterrupt:
         print("rlhp: interrupted", file=sys.stderr)
         return 130

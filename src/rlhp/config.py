@@ -87,6 +87,8 @@ class TrainConfig:
     # [1,000, 10,000] (the paper's asynchronous fitting runs continuously).
     round_every: int | None = None
     checkpoint_every: int = 50_000
+    # A short clip of the policy every this many env steps (``videos/``, TensorBoard); off if None.
+    video_every: int | None = None
     max_label_lag: int | None = None
     # Off-policy agents: give the whole replay buffer the new r̂ at each reward version
     # (PEBBLE, Lee et al. 2021); off keeps the paper's method, where r̂ is applied per step only.
@@ -130,6 +132,8 @@ class TrainConfig:
             raise RlhpError(f"--relabel-replay needs an off-policy agent (sac), not {self.algo}")
         if self.seed < 0:
             raise RlhpError(f"--seed must be non-negative, got {self.seed}")
+        if self.video_every is not None and self.video_every <= 0:
+            raise RlhpError(f"--video-every must be positive, got {self.video_every}")
 
     def apply_ablation(self) -> TrainConfig:
         """The paper's ablations (§3.3) as switches of the same system."""

@@ -208,7 +208,9 @@ class AsyncCoordinator(Coordinator):
             token = secrets.token_urlsafe(24)
             kwargs["server"] = {"host": self.host, "port": self.port, "token": token}
             self.board.report_server_port(None)
-        self.workers = Workers(self.rundir.root, self.cfg, self.preset, names, kwargs)
+        self.workers = Workers(
+            self.rundir.root, self.cfg, self.preset, names, kwargs, board=self.board
+        )
         self.workers.start()
         if human:
             self._wait_for_server(token)

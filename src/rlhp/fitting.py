@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +12,8 @@ import numpy as np
 from rlhp.reward import PreferenceData, RewardModel
 from rlhp.segments import Segment
 from rlhp.store import Store
+
+log = logging.getLogger(__name__)
 
 
 class RewardFitter:
@@ -39,6 +44,7 @@ class RewardFitter:
         self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
         self._labelled_ids: set[int] = set()  # every segment a label was given on
         self._last_label = 0
+        self.rejected_fits = 0  # fits not published because their loss or weights were not finite
 
     def dataset(self) -> PreferenceData | None:
         """All labels so far (new ones are read incrementally); ``None`` if none is usable."""
@@ -73,16 +79,32 @@ class RewardFitter:
         return set(self._labelled_ids)
 
     def fit_and_publish(self, epochs: int, max_steps: int | None = None) -> dict | None:
-        """One fit, the normalisation refreshed on recent behaviour, and a new version."""
+        """One fit, the normalisation refreshed on recent behaviour, and a new version.
+
+        A fit whose training loss or weights are not finite (a NaN in a segment, a diverged
+        step) is not published: it is logged, the model is put back as it was before the fit
+        and the previous version stays the newest. Returns ``None`` when nothing is published.
+        """
         data = self.dataset()
         if data is None:
             return None
+        before = copy.deepcopy(self.model.state())
         result = self.model.fit(data, epochs, max_steps)
         recent = self.store.recent_segments(self.norm_segments)
         if recent:
             self.model.update_normalization(
                 np.concatenate([s.obs for s in recent]), np.concatenate([s.actions for s in recent])
             )
+        if not (math.isfinite(result.train_loss) and self.model.is_finite()):
+            self.model.load_state(before)
+            self.rejected_fits += 1
+            log.error(
+                "reward fit on %d labels is not finite (train loss %s); not published, the "
+                "previous version is kept",
+                self.n_labels,
+                result.train_loss,
+            )
+            return None
         metrics = {
             "train_loss": result.train_loss,
             "val_loss": result.val_loss,

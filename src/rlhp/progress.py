@@ -1,7 +1,7 @@
 """What a run's processes tell each other, as typed records in the store's ``meta`` table.
 
 The policy reports its step count and phase, the labeller how many labels the schedule wants,
-the labelling server its port; the web page and ``rlhp`` tools read them. Each key is named
+the labelling server its port, each worker its heartbeat; the web page and ``rlhp`` tools read them. Each key is named
 here only; the stored values are plain JSON, as version 1 stores them.
 """
 
@@ -18,6 +18,7 @@ _POOL_READY = "pool_ready"
 _POLICY_DONE = "policy_done"
 _LABELS_DUE = "labels_due"
 _SERVER_PORT = "server_port"
+_HEARTBEAT = "heartbeat_"  # + the worker's name
 
 
 @dataclass(frozen=True)
@@ -90,3 +91,11 @@ class Board:
     def server_port(self) -> int | None:
         port = self.store.get_meta(_SERVER_PORT)
         return None if port is None else int(port)
+
+    def report_heartbeat(self, worker: str, at: float) -> None:
+        """``worker`` is alive and polling at time ``at`` (``time.time()``)."""
+        self.store.set_meta(_HEARTBEAT + worker, float(at))
+
+    def heartbeat(self, worker: str) -> float | None:
+        at = self.store.get_meta(_HEARTBEAT + worker)
+        return None if at is None else float(at)

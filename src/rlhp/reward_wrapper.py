@@ -6,6 +6,7 @@ boundary of rl-teacher, without patching the agent).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from typing import Any
 
@@ -13,6 +14,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from rlhp.segments import Segment, SegmentCutter
+
+log = logging.getLogger(__name__)
 
 RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -26,6 +29,11 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             true reward (the ``--reward true`` baseline). It can be swapped at any time with
             :meth:`set_reward_fn` (a new reward-model version).
         segment_steps: segment length; ``on_segments`` receives each batch of finished segments.
+
+    A non-finite r̂ (NaN or ±inf, say from an observation the reward model never saw the like
+    of) never reaches the agent: it gets 0 for that step instead, counted in
+    ``nonfinite_rewards`` and logged once. (Raising would stop a run of days over one step; one
+    NaN reward would poison the agent's value estimates for good.)
     """
 
     def __init__(
@@ -40,6 +48,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.on_segments = on_segments
         self.cutter = SegmentCutter(venv.num_envs, segment_steps)
         self.env_steps = 0  # a resumed run sets it from its checkpoint
+        self.nonfinite_rewards = 0  # steps whose r̂ was NaN or inf, given 0 instead
         self._obs: Any = None
         self._actions: np.ndarray | None = None
 
@@ -67,6 +76,12 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             # One batched forward pass for the whole VecEnv step.
             rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
             assert rewards.shape == (self.num_envs,), f"r̂ has shape {rewards.shape}"
+            bad = ~np.isfinite(rewards)
+            if bad.any():
+                rewards = np.where(bad, np.float32(0.0), rewards)
+                if self.nonfinite_rewards == 0:
+                    log.warning("r̂ is not finite (NaN or inf) for a step; the agent gets 0")
+                self.nonfinite_rewards += int(bad.sum())
         self._obs = obs
         self.env_steps += self.num_envs
         return obs, rewards, dones, infos

@@ -3,13 +3,22 @@
 ``rlhp.sqlite`` (segments, queries, labels, model versions), ``config.json``, ``models/``
 (reward-model versions), ``checkpoints/`` (policy, normaliser, reward model and run state),
 ``evaluations.csv`` and ``progress.jsonl`` (curves), ``tb/`` (TensorBoard), ``logs/`` (worker
-tracebacks) and, once the run has finished, ``summary.json``.
+tracebacks), ``videos/`` (clips of the policy, if asked for), ``lock`` (held by the ``rlhp train``
+that writes the run) and, once the run has finished, ``summary.json``.
 """
 
 from __future__ import annotations
 
+import fcntl
+import json
+import os
+import socket
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
+
+from rlhp.errors import RlhpError
 
 DB_NAME = "rlhp.sqlite"
 
@@ -55,9 +64,93 @@ class RunDir:
     def summary(self) -> Path:
         return self.root / "summary.json"
 
+    @property
+    def videos(self) -> Path:
+        """Clips of the policy (``rlhp train --video-every``, ``rlhp video``)."""
+        return self.root / "videos"
+
+    @property
+    def lock(self) -> Path:
+        return self.root / "lock"
+
     def log(self, worker: str) -> Path:
         """Where a worker process writes its traceback if it raises."""
         return self.root / "logs" / f"{worker}.log"
 
     def is_run(self) -> bool:
         return self.db.exists()
+
+
+class RunLock:
+    """The one writer of a run directory: an exclusive ``flock`` on ``RUN_DIR/lock``.
+
+    Two ``rlhp train`` on one run directory would delete each other's checkpoints and double the
+    queries; the second is refused, with who holds the lock. The kernel drops the lock when its
+    holder exits, however it exits (SIGKILL included), so a crash leaves no stale lock. (``flock``
+    does not reach across NFS clients on every system; the store refuses NFS anyway, for WAL.)
+    """
+
+    def __init__(self, rundir: RunDir) -> None:
+        self.path = rundir.lock
+        self._fh: IO[str] | None = None
+        self._created = False
+
+    def acquire(self) -> RunLock:
+        """Take the lock or raise :class:`RlhpError` naming its holder (pid, host, since).
+
+        Taking it changes nothing in the run directory but an empty lock file where there was
+        none (removed again by :meth:`release` unless :meth:`announce` wrote to it), so a run that
+        is then refused (a resume of another env's run, say) leaves its directory as it was.
+        """
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._created = not self.path.exists()
+        fh = open(self.path, "a+")  # noqa: SIM115 (held open until release)
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            text = fh.read()
+            fh.close()
+            raise RlhpError(f"{self.path.parent} is in use: {_holder(text)}") from None
+        self._fh = fh
+        return self
+
+    def announce(self) -> None:
+        """Write who holds the lock into it (the run has been accepted)."""
+        assert self._fh is not None, "announce() needs the lock"
+        self._fh.seek(0)
+        self._fh.truncate()
+        holder = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()}
+        self._fh.write(json.dumps(holder))
+        self._fh.flush()
+        self._created = False
+
+    @property
+    def held(self) -> bool:
+        return self._fh is not None
+
+    def release(self) -> None:
+        if self._fh is not None:
+            if self._created:  # taken, never announced: leave the directory as it was
+                self.path.unlink(missing_ok=True)
+            fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> RunLock:
+        return self.acquire() if self._fh is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _holder(text: str) -> str:
+    try:
+        holder = json.loads(text)
+        since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(float(holder["since"])))
+        return (
+            f"rlhp train pid {holder['pid']} on host {holder['host']} holds its lock "
+            f"(since {since}); stop it first or choose another --run-dir"
+        )
+    except (ValueError, KeyError, TypeError):
+        return "another process holds its lock; stop it first or choose another --run-dir"

@@ -17,6 +17,9 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import math
+import os
+import queue
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -157,16 +160,65 @@ class TeacherError(RlhpError):
     """A teacher failed to judge (for example, a user callable raised)."""
 
 
+# A user teacher's answer to one query may take this long (a script, a call to a model);
+# ``RLHP_TEACHER_TIME_LIMIT`` (seconds) changes it.
+TEACHER_TIME_LIMIT_SECONDS = 60.0
+
+
 class CallableTeacher:
     """A user function ``f(left: Segment, right: Segment)`` as a teacher (it judges pairs).
 
-    The function returns ``"left"``/``"right"``/``"equal"``/``"incomparable"``, or a number:
-    positive for left, negative for right, zero for equal, ``None`` for incomparable.
+    The function returns ``"left"``/``"right"``/``"equal"``/``"incomparable"``, or a finite
+    number: positive for left, negative for right, zero for equal; ``None`` for incomparable.
+    Anything else (NaN, inf, a bool, another type) is a :class:`TeacherError`, as is a call that
+    takes longer than ``time_limit`` seconds (``None``: no limit). The function runs in one
+    thread of its own, the same for every call; one that hangs is left there and the teacher
+    fails from then on (the labeller worker stops the run with why).
     """
 
-    def __init__(self, fn: Callable[[Segment, Segment], object], name: str) -> None:
+    def __init__(
+        self,
+        fn: Callable[[Segment, Segment], object],
+        name: str,
+        time_limit: float | None = TEACHER_TIME_LIMIT_SECONDS,
+    ) -> None:
         self.fn = fn
         self.name = name
+        self.time_limit = time_limit
+        self._calls: queue.Queue[tuple[Segment, Segment]] | None = None
+        self._answers: queue.Queue[tuple[bool, object]] = queue.Queue()
+        self._hung = False
+
+    def _call(self, left: Segment, right: Segment) -> object:
+        if self.time_limit is None:
+            return self.fn(left, right)
+        if self._hung:
+            raise TeacherError(f"teacher {self.name} is still busy with a call that timed out")
+        if self._calls is None:
+            self._calls = queue.Queue()
+            threading.Thread(target=self._serve, name="rlhp-teacher", daemon=True).start()
+        self._calls.put((left, right))
+        try:
+            ok, value = self._answers.get(timeout=self.time_limit)
+        except queue.Empty:
+            self._hung = True
+            raise TeacherError(
+                f"teacher {self.name} gave no answer in {self.time_limit:g} s "
+                "(RLHP_TEACHER_TIME_LIMIT sets the limit)"
+            ) from None
+        if not ok:
+            assert isinstance(value, Exception)
+            raise value
+        return value
+
+    def _serve(self) -> None:
+        assert self._calls is not None
+        while True:
+            left, right = self._calls.get()
+            try:
+                self._answers.put((True, self.fn(left, right)))
+            except Exception as exc:
+                self._answers.put((False, exc))
 
     def judge(self, segments: Sequence[Segment]) -> Judgement:
         _at_least_two(segments)
@@ -178,7 +230,9 @@ class CallableTeacher:
 
     def _answer(self, left: Segment, right: Segment) -> str:
         try:
-            answer = self.fn(left, right)
+            answer = self._call(left, right)
+        except TeacherError:
+            raise
         except Exception as exc:
             raise TeacherError(f"teacher {self.name} raised {type(exc).__name__}: {exc}") from exc
         if answer is None:
@@ -190,10 +244,18 @@ class CallableTeacher:
                     "incomparable"
                 )
             return answer
-        if isinstance(answer, int | float | np.number):
+        if isinstance(answer, int | float | np.integer | np.floating) and not isinstance(
+            answer, bool
+        ):
             value = float(answer)
+            if not math.isfinite(value):
+                # NaN compares false both ways: it would be recorded as "equal".
+                raise TeacherError(f"teacher {self.name} returned {value}, not a finite number")
             return "left" if value > 0 else "right" if value < 0 else "equal"
-        raise TeacherError(f"teacher {self.name} returned a {type(answer).__name__}")
+        raise TeacherError(
+            f"teacher {self.name} returned a {type(answer).__name__}; expected left, right, "
+            "equal, incomparable, a number or None"
+        )
 
 
 def load_callable(spec: str) -> Callable[[Segment, Segment], object]:
@@ -224,5 +286,6 @@ def make_teacher(spec: str, rng: np.random.Generator) -> Teacher:
     if spec in SIMULATED_TEACHERS:
         return SimulatedTeacher(name=spec, rng=rng, **SIMULATED_TEACHERS[spec])
     if spec.startswith("python:"):
-        return CallableTeacher(load_callable(spec), name=spec)
+        limit = float(os.environ.get("RLHP_TEACHER_TIME_LIMIT", TEACHER_TIME_LIMIT_SECONDS))
+        return CallableTeacher(load_callable(spec), name=spec, time_limit=limit or None)
     raise RlhpError(f"teacher {spec!r} cannot judge synchronously")

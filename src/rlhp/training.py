@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,17 +29,18 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from rlhp.agents import algo_class, check_action_space, make_agent
 from rlhp.callbacks import run_callbacks
-from rlhp.checkpoints import Checkpoints, RunState, _atomic_write
+from rlhp.checkpoints import Checkpoints, RunState
 from rlhp.config import TrainConfig
 from rlhp.consumers import PerStepReward, ReplayRelabel, RewardConsumer
 from rlhp.coordination import AsyncCoordinator, Coordinator, SyncCoordinator
-from rlhp.errors import RlhpError
+from rlhp.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
+from rlhp.errors import RlhpError, Terminated
 from rlhp.evaluation import EvalLog, evaluate, random_policy
 from rlhp.presets import EnvPreset, get_preset
 from rlhp.progress import Board, RunInfo
 from rlhp.reward import RewardModel, make_reward_model
 from rlhp.reward_wrapper import LearnedRewardVecEnv
-from rlhp.rundir import RunDir
+from rlhp.rundir import RunDir, RunLock
 from rlhp.schedule import LabelSchedule
 from rlhp.status import StatusLine
 from rlhp.store import Store
@@ -56,6 +59,20 @@ class Plan:
     teacher: Teacher | None
 
 
+def run_preset(cfg: TrainConfig) -> EnvPreset:
+    """The env preset of a run: the task's, with the run's own choices put over it."""
+    preset = get_preset(cfg.env_id)
+    overrides: dict[str, Any] = {}
+    n_envs = cfg.n_envs if cfg.n_envs is not None else preset.algo_n_envs.get(cfg.algo)
+    if n_envs is not None:
+        overrides["n_envs"] = n_envs
+    if cfg.segment_steps is not None:
+        overrides["segment_steps"] = cfg.segment_steps
+    if cfg.label_rate_c is not None:
+        overrides["label_rate_c"] = cfg.label_rate_c
+    return preset.with_overrides(**overrides) if overrides else preset
+
+
 def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
     """Validate a run; raises :class:`RlhpError` before anything is written."""
     cfg.validate()
@@ -66,12 +83,13 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
     if resume:
         if not rundir.is_run():
             raise RlhpError(f"cannot resume: {rundir.root} is not an rlhp run directory")
-        Store(rundir.root, create=False).close()  # refuses a newer schema
         saved = json.loads(rundir.config.read_text())
         if saved["env_id"] != cfg.env_id:
             raise RlhpError(
                 f"cannot resume: {rundir.root} is a run on {saved['env_id']}, not {cfg.env_id}"
             )
+        # Refuses a newer schema, changing nothing; migrates an older one (the run goes on).
+        Store(rundir.root, create=False).close()
         cfg = TrainConfig.from_dict(saved)
         # Where the run is now (it may have been moved or copied since it was started).
         cfg.run_dir = str(rundir.root)
@@ -80,16 +98,7 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
             f"{rundir.root} already holds a run; pass --resume to continue it or choose another "
             "--run-dir"
         )
-    preset = get_preset(cfg.env_id)
-    overrides: dict[str, Any] = {}
-    n_envs = cfg.n_envs if cfg.n_envs is not None else preset.algo_n_envs.get(cfg.algo)
-    if n_envs is not None:
-        overrides["n_envs"] = n_envs
-    if cfg.segment_steps is not None:
-        overrides["segment_steps"] = cfg.segment_steps
-    if cfg.label_rate_c is not None:
-        overrides["label_rate_c"] = cfg.label_rate_c
-    preset = preset.with_overrides(**overrides) if overrides else preset
+    preset = run_preset(cfg)
     if preset.segment_steps > preset.horizon:
         raise RlhpError(
             f"segments of {preset.segment_steps} steps do not fit in {cfg.env_id}'s "
@@ -109,6 +118,19 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
     if cfg.reward == "learned" and cfg.teacher != "human":
         teacher = make_teacher(cfg.teacher, np.random.default_rng([cfg.seed, 1]))
     return Plan(cfg=cfg, preset=preset, run_dir=rundir.root, resume=resume, teacher=teacher)
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    # Once: a second SIGTERM must not cut short the checkpoint the first one asked for.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated()
+
+
+def _catch_sigterm() -> Any:
+    """Have SIGTERM raise :class:`Terminated` in the main thread; returns the old handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 class Run:
@@ -180,6 +202,7 @@ class Run:
         cfg, coordinator = self.cfg, self.coordinator
         self._wall_base, self._started = self.state.wall_seconds, time.time()
         self.status.open(self.state.env_steps)
+        previous_handler = _catch_sigterm()
         try:
             if coordinator is not None:
                 coordinator.start()
@@ -200,7 +223,7 @@ class Run:
             if coordinator is not None:
                 coordinator.finish(self.reward_env.env_steps)
             return self._finish(returns)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (rlhp.errors.Terminated)
             self.checkpoint()
             raise
         finally:
@@ -208,6 +231,8 @@ class Run:
                 coordinator.stop()
             self.status.close()
             self.store.close()
+            if previous_handler is not None:
+                signal.signal(signal.SIGTERM, previous_handler)
 
     def _initial_labels(self, coordinator: Coordinator) -> None:
         """Paper A.1: the first labels come from the random initial policy, then pre-training."""
@@ -295,7 +320,7 @@ class Run:
             cfg, self.state, returns, random_returns, self._wall(), self.store, fitter
         )
         self.checkpoint()
-        _atomic_write(self.rundir.summary, json.dumps(summary, indent=2))
+        atomic_write_text(self.rundir.summary, json.dumps(summary, indent=2))
         return summary
 
     # -- checkpoints --------------------------------------------------------------------------
@@ -344,8 +369,25 @@ def train(
         >>> summary = train(TrainConfig(env_id="Pendulum-v1", steps=20_000, labels=100,
         ...                             run_dir="runs/pendulum"))  # doctest: +SKIP
     """
-    plan = plan_run(cfg, resume)
-    done = RunDir(plan.run_dir).summary
-    if resume and done.exists():
-        return json.loads(done.read_text())
-    return Run(plan, host, port).execute()
+    rundir = RunDir(cfg.run_dir)
+    lock = RunLock(rundir)
+    if resume and rundir.is_run():
+        lock.acquire()  # before plan_run opens (and may migrate) the store
+    try:
+        plan = plan_run(cfg, resume)
+        if not lock.held:
+            lock.acquire()
+            if not resume and rundir.is_run():  # another new run got here first
+                raise RlhpError(f"{rundir.root} already holds a run; choose another --run-dir")
+        lock.announce()
+        done = rundir.summary
+        if resume and done.exists():
+            return json.loads(done.read_text())
+        try:
+            return Run(plan, host, port).execute()
+        except OSError as exc:
+            if exc.errno in DISK_ERRNOS:
+                raise RlhpError(disk_error_message(exc, plan.run_dir)) from exc
+            raise
+    finally:
+        lock.release()

@@ -9,11 +9,15 @@ it only through the run's store and the reward-model version files:
 * the **fitter** fits the reward ensemble whenever new labels arrive (and refreshes its
   normalisation on recent behaviour now and then) and publishes each fit as a new version.
 
+Each worker writes a heartbeat to the store as it polls; one silent for longer than
+``HEARTBEAT_LIMIT_SECONDS`` (stopped with SIGSTOP, hung in a call, swapped out) is reported and
+restarted like one killed by a signal.
+
 A worker that raises writes its traceback to ``RUN_DIR/logs/NAME.log`` and exits non-zero; the main
 process then stops the run with that message. A worker killed by a signal (say, by the OOM
 killer) is restarted: both keep all their state in the store, so a restart is safe. Workers ignore
-Ctrl-C (the main process checkpoints and stops them) and exit by themselves if the main process
-disappears, so no orphan outlives a run.
+Ctrl-C and SIGTERM (the main process checkpoints and stops them) and exit by themselves if the
+main process disappears, so no orphan outlives a run.
 """
 
 from __future__ import annotations
@@ -54,6 +58,16 @@ REFRESH_SECONDS = 20.0
 # New labels are fitted at most this often, leaving most of a core to the policy.
 MIN_FIT_INTERVAL = 2.0
 MAX_RESTARTS = 3
+# A worker that writes no heartbeat for this long is taken for hung, killed and restarted
+# (``RLHP_HEARTBEAT_SECONDS`` changes it). Long enough for the slowest poll: a routine fit is
+# bounded by max_steps_per_fit, a user teacher's call by its time limit (60 s).
+HEARTBEAT_LIMIT_SECONDS = 300.0
+
+
+def heartbeat_limit() -> float:
+    return float(os.environ.get("RLHP_HEARTBEAT_SECONDS", HEARTBEAT_LIMIT_SECONDS))
+
+
 WORKER_NICENESS = 10
 PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
@@ -170,7 +184,11 @@ def _server(
         server.stop()
 
 
-WORKERS: dict[str, Callable[..., None]] = {"labeller": _labeller, "fitter": _fitter, "server": _server}
+WORKERS: dict[str, Callable[..., None]] = {
+    "labeller": _labeller,
+    "fitter": _fitter,
+    "server": _server,
+}
 
 
 def _die_with_parent(parent: int) -> None:
@@ -194,7 +212,10 @@ def _entry(
 ) -> None:
     """A worker process: runs ``WORKERS[name]`` until told to stop or orphaned."""
     _die_with_parent(parent)
+    # Ctrl-C and SIGTERM go to the whole process group: the main process checkpoints and then
+    # stops the workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     # The policy sets the pace of the whole run: where cores are short, it goes first.
     os.nice(WORKER_NICENESS)
     if cpus:
@@ -203,10 +224,21 @@ def _entry(
     log = RunDir(run_dir).log(name)
     log.parent.mkdir(exist_ok=True)
 
+    board = Board(Store(run_dir, create=False))
+    every = min(5.0, heartbeat_limit() / 4)
+    last_beat = 0.0
+
     def stop() -> bool:
+        """Every poll of a worker's loop asks this: the heartbeat goes with it."""
+        nonlocal last_beat
+        now = time.time()
+        if now - last_beat >= every:
+            board.report_heartbeat(name, now)
+            last_beat = now
         return stop_event.is_set() or os.getppid() != parent
 
     try:
+        stop()  # the first heartbeat
         WORKERS[name](Path(run_dir), TrainConfig.from_dict(cfg_dict), preset, stop, **kwargs)
     except BaseException:
         log.write_text(traceback.format_exc())
@@ -223,6 +255,7 @@ class Workers:
         preset: EnvPreset,
         names=("labeller", "fitter"),
         kwargs: dict[str, dict[str, Any]] | None = None,
+        board: Board | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         # Keyword arguments per worker (the server's host, port and token); a restart gets the
@@ -236,6 +269,11 @@ class Workers:
         self._procs: dict[str, mp.process.BaseProcess] = {}
         self.restarts = dict.fromkeys(self.names, 0)
         self.cpus = worker_cpus()
+        # Where the workers' heartbeats are read (none: they are not watched).
+        self.board = board
+        self.heartbeat_limit = heartbeat_limit()
+        self._spawned: dict[str, float] = {}
+        self.hangs = dict.fromkeys(self.names, 0)
 
     def _spawn(self, name: str) -> None:
         proc = self._ctx.Process(
@@ -255,15 +293,18 @@ class Workers:
         )
         proc.start()
         self._procs[name] = proc
+        self._spawned[name] = time.time()
 
     def start(self) -> None:
         for name in self.names:
             self._spawn(name)
 
     def check(self) -> None:
-        """Raise :class:`WorkerDied` if a worker raised; restart one killed by a signal."""
+        """Raise :class:`WorkerDied` if a worker raised; restart one killed by a signal or
+        silent for longer than the heartbeat limit."""
         for name, proc in list(self._procs.items()):
             if proc.is_alive():
+                self._check_heartbeat(name, proc)
                 continue
             code = proc.exitcode
             if code is not None and code < 0 and self.restarts[name] < MAX_RESTARTS:
@@ -281,6 +322,35 @@ class Workers:
                 )
             last = text.splitlines()[-1]
             raise WorkerDied(f"the {name} worker died: {last} (traceback in {log})")
+
+    def _check_heartbeat(self, name: str, proc: mp.process.BaseProcess) -> None:
+        if self.board is None:
+            return
+        now = time.time()
+        beat = self.board.heartbeat(name) or 0.0
+        spawned = self._spawned[name]
+        silent = now - max(beat, spawned)
+        # Before its first beat a worker is still importing torch and building its model:
+        # slow on a busy machine, so it gets longer.
+        limit = self.heartbeat_limit if beat >= spawned else max(self.heartbeat_limit, 120.0)
+        if silent <= limit:
+            return
+        if self.restarts[name] >= MAX_RESTARTS:
+            raise WorkerDied(
+                f"the {name} worker (pid {proc.pid}) sent no heartbeat for {silent:.0f} s and "
+                f"was restarted {MAX_RESTARTS} times already"
+            )
+        print(
+            f"rlhp: the {name} worker (pid {proc.pid}) sent no heartbeat for {silent:.0f} s "
+            f"(limit {self.heartbeat_limit:g} s); restarting it",
+            file=sys.stderr,
+            flush=True,
+        )
+        proc.kill()  # SIGKILL ends a stopped process too
+        proc.join(10)
+        self.restarts[name] += 1
+        self.hangs[name] += 1
+        self._spawn(name)
 
     def stop(self, timeout: float = 10.0) -> None:
         """Ask every worker to stop, then make sure none is left."""

@@ -11,7 +11,7 @@ is any :class:`~rlhp.reward.nets.EnsembleNetwork`; build models with
 from __future__ import annotations
 
 import io
-import os
+import pickle
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F
 
 from rlhp.config import RewardFitConfig
+from rlhp.durable import atomic_write_bytes
+from rlhp.errors import RlhpError
 from rlhp.reward.data import PreferenceData
 from rlhp.reward.features import FeatureEncoder
 from rlhp.reward.losses import AdaptiveL2, preference_loss
@@ -66,6 +68,17 @@ class RewardModel(ABC):
     @abstractmethod
     def update_normalization(self, obs: np.ndarray, actions: np.ndarray) -> None:
         """Normalise r̂ over these steps (mean 0, std ``reward_std``; paper A.1, A.2)."""
+
+    @abstractmethod
+    def state(self) -> dict[str, Any]:
+        """Everything :meth:`load_state` needs to put the model back as it is now."""
+
+    @abstractmethod
+    def load_state(self, state: dict[str, Any]) -> None: ...
+
+    @abstractmethod
+    def is_finite(self) -> bool:
+        """Whether every weight and normalisation statistic is finite (no NaN, no ±inf)."""
 
     @abstractmethod
     def save(self, path: str | Path) -> None: ...
@@ -268,6 +281,11 @@ class EnsembleRewardModel(RewardModel):
 
     # -- persistence --------------------------------------------------------------------------
 
+    @torch.no_grad()
+    def is_finite(self) -> bool:
+        tensors = [*self.net.parameters(), self.in_mean, self.in_std, self.out_mean, self.out_std]
+        return all(bool(torch.isfinite(t).all()) for t in tensors)
+
     def state(self) -> dict[str, Any]:
         return {
             "cfg": asdict(self.cfg),
@@ -294,17 +312,20 @@ class EnsembleRewardModel(RewardModel):
         self._changed()
 
     def save(self, path: str | Path) -> None:
-        """Write atomically: a reader never sees a half-written file."""
+        """Write atomically and durably: a reader never sees a half-written file, and the file
+        and its directory entry are on disk before the store names the version."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
         torch.save(self.state(), buf)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        atomic_write_bytes(path, buf.getvalue())
 
     def load(self, path: str | Path) -> None:
-        self.load_state(torch.load(path, weights_only=False))
+        """Read a saved state. ``weights_only``: the file holds tensors and plain Python values
+        only (the config as a dict, the generator state as a dict of ints), so opening someone
+        else's run directory runs none of their code."""
+        try:
+            state = torch.load(path, weights_only=True)
+        except pickle.UnpicklingError as exc:
+            raise RlhpError(f"{path} is not a reward model rlhp can load safely: {exc}") from None
+        self.load_state(state)

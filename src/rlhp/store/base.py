@@ -6,7 +6,7 @@ import json
 import sqlite3
 import threading
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +15,28 @@ from rlhp.feedback import Judgement
 from rlhp.rundir import DB_NAME
 from rlhp.segments import Segment
 from rlhp.store.schema import _INDEXES, _TABLES, SCHEMA_VERSION
+
+
+class StoreError(RlhpError):
+    """The store could not be written: a full disk, an I/O error, a locked or broken file."""
+
+
+def _is_disk_error(exc: sqlite3.Error) -> bool:
+    code = getattr(exc, "sqlite_errorcode", None)
+    if code is None:
+        return False
+    return code & 0xFF in (sqlite3.SQLITE_FULL, sqlite3.SQLITE_IOERR, sqlite3.SQLITE_READONLY)
+
+
+def _store_error(path: Path, exc: sqlite3.Error) -> RlhpError:
+    """One line for a failed write; what was committed before it is on disk (synchronous=FULL)."""
+    if _is_disk_error(exc):
+        what = "the disk is full" if exc.sqlite_errorcode == sqlite3.SQLITE_FULL else "disk error"
+        return StoreError(
+            f"{path}: {what} (SQLite: {exc}); labels already given are safe: free space (or fix "
+            "the disk) and continue with rlhp train --resume"
+        )
+    return StoreError(f"{path}: {exc}")
 
 
 class StoreBase:
@@ -43,13 +65,30 @@ class StoreBase:
             self.path, timeout=60.0, isolation_level=None, check_same_thread=False
         )
         self._conn.row_factory = sqlite3.Row
-        self._conn.execute("PRAGMA journal_mode=WAL")
+        self._enable_wal()
         # FULL: a committed label is on disk before the commit returns, even on power loss.
         self._conn.execute("PRAGMA synchronous=FULL")
         self._conn.execute("PRAGMA foreign_keys=ON")
         self._init_schema()
 
     # -- plumbing -----------------------------------------------------------------------------
+
+    def _enable_wal(self) -> None:
+        """WAL lets the web page read while the workers write; it needs shared memory between
+        the processes, which network file systems (NFS, SMB, many cluster disks) do not give.
+        SQLite then stays in its old mode silently: check the mode it reports."""
+        try:
+            row = self._conn.execute("PRAGMA journal_mode=WAL").fetchone()
+        except sqlite3.Error as exc:
+            raise _store_error(self.path, exc) from exc
+        mode = str(row[0]).lower() if row is not None else "unknown"
+        if mode != "wal":
+            self._conn.close()
+            raise RlhpError(
+                f"{self.path}: SQLite cannot use WAL journaling here (journal mode stays "
+                f"{mode!r}); the file system lacks what WAL needs (a network file system such "
+                "as NFS?): put the run directory on a local disk"
+            )
 
     def _init_schema(self) -> None:
         with self._lock:
@@ -155,14 +194,29 @@ class StoreBase:
     def _write(self) -> Iterator[sqlite3.Connection]:
         """One write transaction; IMMEDIATE so concurrent writers queue instead of failing."""
         with self._lock:
-            self._conn.execute("BEGIN IMMEDIATE")
+            try:
+                self._conn.execute("BEGIN IMMEDIATE")
+            except sqlite3.Error as exc:
+                raise _store_error(self.path, exc) from exc
             try:
                 yield self._conn
-            except BaseException:
-                self._conn.execute("ROLLBACK")
+            except BaseException as exc:
+                # On a full disk or an I/O error SQLite may have rolled back by itself: a second
+                # ROLLBACK would raise and hide the real error.
+                self._rollback()
+                if isinstance(exc, sqlite3.Error) and _is_disk_error(exc):
+                    raise _store_error(self.path, exc) from exc
                 raise
-            else:
+            try:
                 self._conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                self._rollback()  # a failed COMMIT leaves the transaction open
+                raise _store_error(self.path, exc) from exc
+
+    def _rollback(self) -> None:
+        if self._conn.in_transaction:
+            with suppress(sqlite3.Error):
+                self._conn.execute("ROLLBACK")
 
     def _read(self, sql: str, params: Sequence[Any] = ()) -> list[sqlite3.Row]:
         with self._lock:

@@ -62,22 +62,24 @@ class SegmentTable(StoreBase):
         """Segments by id, in the order asked; raises KeyError for an unknown id."""
         if not ids:
             return []
-        missing = sorted({int(i) for i in ids} - self._cache.keys())
-        for start in range(0, len(missing), 500):
-            chunk = missing[start : start + 500]
-            marks = ",".join("?" * len(chunk))
-            for row in self._read(f"SELECT * FROM segments WHERE id IN ({marks})", chunk):
-                self._cache[int(row["id"])] = self._segment(row)
-        unknown = [i for i in missing if i not in self._cache]
-        if unknown:
-            raise KeyError(f"unknown segment ids {unknown[:5]}")
-        out = [self._cache[int(i)] for i in ids]
-        if len(self._cache) > self._cache_limit:
-            keep = {s.id for s in out}
-            for key in sorted(self._cache)[: len(self._cache) - self._cache_limit // 2]:
-                if key not in keep:
-                    del self._cache[key]
-        return out
+        # Under the store's lock: the web server's threads read and evict the cache too.
+        with self._lock:
+            missing = sorted({int(i) for i in ids} - self._cache.keys())
+            for start in range(0, len(missing), 500):
+                chunk = missing[start : start + 500]
+                marks = ",".join("?" * len(chunk))
+                for row in self._read(f"SELECT * FROM segments WHERE id IN ({marks})", chunk):
+                    self._cache[int(row["id"])] = self._segment(row)
+            unknown = [i for i in missing if i not in self._cache]
+            if unknown:
+                raise KeyError(f"unknown segment ids {unknown[:5]}")
+            out = [self._cache[int(i)] for i in ids]
+            if len(self._cache) > self._cache_limit:
+                keep = {s.id for s in out}
+                for key in sorted(self._cache)[: len(self._cache) - self._cache_limit // 2]:
+                    if key not in keep:
+                        del self._cache[key]
+            return out
 
     def prune_segments(self, keep_recent: int) -> int:
         """Delete segments that are neither among the ``keep_recent`` newest nor in any query."""

@@ -17,6 +17,7 @@ Three kinds of clip, chosen by what a segment holds:
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import logging
@@ -39,6 +40,8 @@ from rlhp.segments import Segment
 log = logging.getLogger(__name__)
 
 CLIPS_DIR = "clips"
+# Hex digits of the segment's SHA-256 in a sprite's name (64 bits: no collision in a run).
+DIGEST_CHARS = 16
 # The issue asks for clips of 1–2 s; a segment is played at real time when that fits.
 MIN_CLIP_SECONDS = 1.0
 MAX_CLIP_SECONDS = 2.0
@@ -245,17 +248,24 @@ class ClipRenderer:
     # -- cache ------------------------------------------------------------------------------
 
     @staticmethod
-    def clip_name(segment_id: int) -> str:
-        return f"segment-{int(segment_id)}.jpg"
+    def clip_name(segment_id: int, digest: str) -> str:
+        """The sprite's name: the segment's id and its content, so a reused id (a run directory
+        whose store was deleted and begun again) never shows, nor is served from a browser's
+        cache as, the clip of another segment."""
+        return f"segment-{int(segment_id)}-{digest[:DIGEST_CHARS]}.jpg"
 
-    def cached(self, segment_id: int) -> Clip | None:
-        """The clip of a segment if it is already on disk."""
+    def cached(self, segment_id: int, digest: str | None = None) -> Clip | None:
+        """The clip of a segment if it is already on disk (and, given the segment's
+        :func:`segment_digest`, rendered from that very segment)."""
         meta = self.clips_dir / f"segment-{int(segment_id)}.json"
         try:
             data = json.loads(meta.read_text())
         except (OSError, ValueError):
             return None
         data.pop("url", None)
+        stored = data.pop("digest", None)
+        if digest is not None and stored != digest:
+            return None
         try:
             return Clip(**data)
         except TypeError:
@@ -276,7 +286,7 @@ class ClipRenderer:
             if job is not None and not job.cancelled() and job.exception() is None:
                 return job
             job = Future()
-            clip = self.cached(segment.id)
+            clip = self.cached(segment.id, segment_digest(segment))
             if clip is not None:
                 job.set_result(clip)
             else:
@@ -363,8 +373,9 @@ class ClipRenderer:
         frames, kind, dt = self.render_frames(segment)
         sheet, columns = sprite_sheet(frames)
         h, w = frames[0].shape[:2]
+        digest = segment_digest(segment)
         clip = Clip(
-            name=self.clip_name(_stored_id(segment)),
+            name=self.clip_name(_stored_id(segment), digest),
             segment_id=_stored_id(segment),
             frames=len(frames),
             fps=round(clip_fps(len(frames), len(segment), dt), 3),
@@ -380,10 +391,23 @@ class ClipRenderer:
         os.replace(tmp, image_path)
         meta_path = self.clips_dir / f"segment-{clip.segment_id}.json"
         tmp = meta_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(clip.to_json()))
+        tmp.write_text(json.dumps({**clip.to_json(), "digest": digest}))
         # The JSON is written last: its presence means the sprite is complete.
         os.replace(tmp, meta_path)
         return clip
+
+
+def segment_digest(segment: Segment) -> str:
+    """SHA-256 of what a clip shows: the segment's observations, actions and simulator states."""
+    digest = hashlib.sha256()
+    for array in (segment.obs, segment.actions, segment.states):
+        if array is None:
+            digest.update(b"none;")
+            continue
+        array = np.ascontiguousarray(array)
+        digest.update(f"{array.dtype.str};{array.shape};".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
 
 
 def _stored_id(segment: Segment) -> int:

@@ -57,7 +57,7 @@ MAX_BODY_BYTES = 16 * 1024
 MAX_INSTRUCTIONS_BYTES = 20_000
 LABELLER_PATTERN = r"^[A-Za-z0-9_.@+ -]{1,64}$"
 _LABELLER_RE = re.compile(LABELLER_PATTERN)
-_CLIP_NAME_RE = re.compile(r"segment-[0-9]{1,19}\.(jpg|json)")
+_CLIP_NAME_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json)")
 _MAX_SQLITE_INT = 2**63 - 1
 TOKEN_HEADER = "X-Rlhp-Token"
 # The page shows two clips side by side; queries over more segments wait for another client.
@@ -562,7 +562,7 @@ class _Handler(BaseHTTPRequestHandler):
         if path.parent != clips_dir or not path.is_file():
             raise _HttpError(404, "no such clip")
         kind = "image/jpeg" if name.endswith(".jpg") else "application/json"
-        # A clip's name is its segment's id, and a segment never changes.
+        # A sprite's name is its segment's id and content digest: what it names never changes.
         headers = {"Cache-Control": "private, max-age=86400, immutable"}
         return _Response(200, path.read_bytes(), kind, headers)
 

@@ -1,0 +1,442 @@
+"""What a finished run gives back: videos, evaluation, status, and its r̂ for other agents."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+from PIL import Image
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import rlhp
+from rlhp.agents import hyperparameters
+from rlhp.cli import main
+from rlhp.config import TrainConfig
+from rlhp.errors import RlhpError
+from rlhp.evaluation import evaluate, random_policy
+from rlhp.presets import get_preset
+from rlhp.reward import make_reward_model
+from rlhp.reward_wrapper import LearnedRewardVecEnv
+from rlhp.store import Store
+from rlhp.training import train
+
+# Measured: at 4,000 steps and 20 labels r̂ was too weak for a fresh PPO to beat a random policy
+# in 16k steps (-1227 vs -1146); at 12,000 steps and 60 labels it beats it by ~400 (-738).
+PENDULUM = dict(env_id="Pendulum-v1", steps=12_000, labels=60, sync=True, eval_every=4000,
+                checkpoint_every=4000, progress=False)  # fmt: skip
+
+
+def rlhp_cli(*args: str, env: dict[str, str] | None = None, timeout: float = 300):
+    return subprocess.run(
+        [sys.executable, "-m", "rlhp.cli", *args],
+        capture_output=True, text=True, timeout=timeout, env=env,
+    )  # fmt: skip
+
+
+def run_main(capsys, *args: str) -> tuple[int, str, str]:
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code: int, err: str, pattern: str) -> None:
+    assert code == 2, err
+    lines = [line for line in err.splitlines() if line.startswith("rlhp: error:")]
+    assert len(lines) == 1, err
+    assert pattern in lines[0], lines[0]
+    assert "Traceback" not in err
+
+
+def decoded_frames(path: Path) -> tuple[int, float, tuple[int, ...]]:
+    """Decode the whole file: the frame count, the frame rate and a frame's shape."""
+    reader = imageio.get_reader(str(path), format="FFMPEG")
+    try:
+        fps = float(reader.get_meta_data()["fps"])
+        n, shape = 0, ()
+        for frame in reader:
+            n, shape = n + 1, frame.shape
+    finally:
+        reader.close()
+    return n, fps, shape
+
+
+@pytest.fixture(scope="module")
+def pendulum(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("runs") / "pendulum"
+    train(TrainConfig(run_dir=str(run_dir), **PENDULUM))
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def inverted_pendulum(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("runs") / "inverted"
+    train(
+        TrainConfig(env_id="InvertedPendulum-v5", steps=1000, labels=10, sync=True,
+                    eval_every=10**6, checkpoint_every=10**6, final_eval_episodes=2,
+                    run_dir=str(run_dir), progress=False)
+    )  # fmt: skip
+    return run_dir
+
+
+# -- video --------------------------------------------------------------------------------------
+
+
+def test_video_of_a_classic_control_task_has_one_frame_per_step(pendulum, tmp_path, capsys):
+    one = tmp_path / "one-episode.mp4"
+    code, out, err = run_main(capsys, "video", str(pendulum), "--episodes", "1", "--out", str(one))
+    assert code == 0, err
+    assert decoded_frames(one)[:2] == (200, 20.0)  # Pendulum: 200-step episodes, dt = 0.05 s
+    assert "r̂" in out  # the run learned a reward: its return is reported (and drawn)
+
+    short = tmp_path / "short.mp4"
+    code, _, err = run_main(capsys, "video", str(pendulum), "--seconds", "3", "--out", str(short))
+    assert code == 0, err
+    n, fps, shape = decoded_frames(short)
+    assert (n, fps) == (60, 20.0)
+    assert shape[0] % 16 == 0 and shape[1] % 16 == 0 and shape[0] > 500  # frame + text panel
+
+    # Two episodes, cut at 12 s: the second episode goes on across the horizon, then stops.
+    both = tmp_path / "both.mp4"
+    args = ("--episodes", "2", "--seconds", "12", "--out", str(both))
+    code, _, err = run_main(capsys, "video", str(pendulum), *args)
+    assert code == 0, err
+    assert decoded_frames(both)[0] == 240
+
+
+def test_video_of_a_mujoco_task_and_of_an_older_checkpoint(
+    inverted_pendulum, pendulum, tmp_path, capsys
+):
+    out = tmp_path / "inverted.mp4"
+    code, _, err = run_main(
+        capsys, "video", str(inverted_pendulum), "--seconds", "2", "--out", str(out)
+    )
+    assert code == 0, err
+    n, fps, shape = decoded_frames(out)
+    assert (n, fps) == (50, 25.0)  # InvertedPendulum: dt = 0.04 s
+    frame = imageio.get_reader(str(out), format="FFMPEG").get_data(10)
+    assert frame[:480].std() > 5  # the scene was rendered, not a blank frame
+
+    # Default output path, an older checkpoint of the other run.
+    code, text, err = run_main(
+        capsys, "video", str(pendulum), "--checkpoint", "8000", "--seconds", "1"
+    )
+    assert code == 0, err
+    written = pendulum / "videos" / "policy-step-0000008000.mp4"
+    assert str(written) in text and decoded_frames(written)[0] == 20
+
+
+def test_gif_is_small_and_loops(pendulum, tmp_path, capsys):
+    out = tmp_path / "clip.gif"
+    code, _, err = run_main(
+        capsys, "video", str(pendulum), "--gif", "--seconds", "2", "--out", str(out)
+    )
+    assert code == 0, err
+    with Image.open(out) as gif:
+        # 40 steps at 20 steps/s, every second frame (at most 15 frames/s), 320 px wide.
+        assert gif.n_frames == 20 and gif.width == 320
+        assert gif.info.get("loop") == 0 and gif.info.get("duration") == 100
+
+
+# -- evaluate -----------------------------------------------------------------------------------
+
+
+def test_evaluate_reproduces_the_final_evaluation(pendulum, capsys):
+    summary = json.loads((pendulum / "summary.json").read_text())
+    code, out, err = run_main(capsys, "evaluate", str(pendulum), "--as-final", "--json")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["true_return"] == summary["true_return"]
+    assert result["true_return_std"] == summary["true_return_std"]
+    assert result["env_steps"] == 12_000 and len(result["episodes"]) == 10
+
+    # The same by hand: the k-th evaluation has seed + 100,000 + 1,000 k; the final one is last.
+    with open(pendulum / "evaluations.csv") as fh:
+        evals = list(csv.DictReader(fh))
+    seed = 0 + 100_000 + 1000 * (len(evals) - 1)
+    code, out, err = run_main(
+        capsys, "evaluate", str(pendulum), "--seed", str(seed), "--episodes", "10", "--json"
+    )
+    assert code == 0, err
+    assert json.loads(out)["true_return"] == float(evals[-1]["true_return_mean"])
+
+    # Fresh seeds by default: other episodes, and a table.
+    code, out, err = run_main(capsys, "evaluate", str(pendulum), "--episodes", "3")
+    assert code == 0, err
+    assert "mean" in out and len(out.strip().splitlines()) == 2 + 3 + 1
+
+
+def test_evaluate_an_older_checkpoint(pendulum, capsys):
+    code, out, err = run_main(
+        capsys, "evaluate", str(pendulum), "--checkpoint", "8000", "--episodes", "2", "--json"
+    )
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["checkpoint"] == "step-0000008000" and result["env_steps"] == 8000
+
+
+# -- status -------------------------------------------------------------------------------------
+
+
+def test_status_of_a_finished_run(pendulum, capsys):
+    code, out, err = run_main(capsys, "status", str(pendulum), "--json")
+    assert code == 0, err
+    status = json.loads(out)
+    assert status["state"] == "finished"
+    assert (status["env_steps"], status["steps_budget"]) == (12_000, 12_000)
+    assert (status["labels_given"], status["labels_budget"]) == (60, 60)
+    assert status["reward_version"] is not None and status["reward_val_accuracy"] is not None
+    assert [int(e["env_steps"]) for e in status["evaluations"]] == [4000, 8000, 12_000]
+    assert status["checkpoints"] == [8000, 12_000]
+    code, out, err = run_main(capsys, "status", str(pendulum))
+    assert code == 0, err
+    assert "60 given" in out and "finished" in out
+
+
+def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
+    run_dir = tmp_path / "live"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "200000",
+         "--labels", "300", "--run-dir", str(run_dir), "--no-progress"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.time() + 240
+        store = None
+        while time.time() < deadline:
+            assert proc.poll() is None, "the run ended early"
+            if store is None and (run_dir / "rlhp.sqlite").exists():
+                store = Store(run_dir, create=False)
+            if store is not None and store.count_labels() > 0:
+                break
+            time.sleep(0.5)
+        assert store is not None and store.count_labels() > 0, "no label within 240 s"
+        # Labels keep coming: compare with the store's count when it held still around status.
+        for _ in range(100):
+            before = store.count_labels()
+            code, out, err = run_main(capsys, "status", str(run_dir), "--json")
+            assert code == 0, err
+            status = json.loads(out)
+            if store.count_labels() == before:
+                break
+            time.sleep(0.1)
+        else:
+            pytest.fail("the label count never held still around a status call")
+        assert status["labels_given"] == before > 0
+        assert status["state"] == "running" and status["writer_pid"] == proc.pid
+        assert status["labels_asked"] >= status["labels_given"]
+        assert 0 < status["env_steps"] < 200_000 and status["mode"] == "async"
+
+        watch = subprocess.Popen(
+            [sys.executable, "-m", "rlhp.cli", "status", str(run_dir), "--watch"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        assert watch.stdout is not None
+        refreshes = 0
+        for line in watch.stdout:  # until it has shown the run twice
+            refreshes += line.startswith("env steps")
+            if refreshes == 2:
+                break
+        watch.send_signal(signal.SIGINT)
+        _, err = watch.communicate(timeout=60)
+        assert refreshes == 2 and watch.returncode == 0, err
+        store.close()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(30)
+
+
+# -- Python API ---------------------------------------------------------------------------------
+
+
+def test_load_gives_the_agent_that_the_run_evaluated(pendulum):
+    run = rlhp.load(pendulum)
+    assert run.env_steps == 12_000 and run.checkpoint.name == "step-0000012000"
+    assert run.normalizer is None  # Pendulum's preset trains PPO without VecNormalize
+    assert run.reward_model is not None and run.config.env_id == "Pendulum-v1"
+    summary = json.loads((pendulum / "summary.json").read_text())
+    with open(pendulum / "evaluations.csv") as fh:
+        n_evals = len(list(csv.DictReader(fh)))
+    returns = evaluate(run.preset, run.predict, 10, 100_000 + 1000 * (n_evals - 1))
+    assert float(returns.mean()) == summary["true_return"]
+    obs, _ = run.preset.make_env().reset(seed=0)
+    assert run.predict(obs).shape == (1,)  # one observation in, one action out
+    assert rlhp.load(pendulum, checkpoint=8000).env_steps == 8000
+
+
+def test_load_of_a_normalised_mujoco_run(inverted_pendulum):
+    run = rlhp.load(inverted_pendulum)
+    assert run.normalizer is not None and not run.normalizer.training
+    obs, _ = run.preset.make_env().reset(seed=0)
+    normalised = run.agent.predict(run.normalizer.normalize_obs(obs), deterministic=True)[0]
+    assert np.array_equal(run.predict(obs), normalised)
+    assert not np.allclose(run.normalizer.normalize_obs(obs), obs)  # it does normalise
+
+
+def test_learned_reward_gives_the_r_hat_of_the_runs_own_wrapper(pendulum):
+    cfg = TrainConfig.from_dict(json.loads((pendulum / "config.json").read_text()))
+    preset = get_preset("Pendulum-v1")
+    with Store(pendulum, create=False) as store:
+        latest = store.latest_model()
+    assert latest is not None
+    env = preset.make_env()
+    model = make_reward_model(env.observation_space, env.action_space, cfg.fit,
+                              preset.reward_std, cfg.seed)  # fmt: skip
+    model.load(pendulum / "models" / latest["path"])
+    venv = LearnedRewardVecEnv(DummyVecEnv([lambda: env]), model.predict, preset.segment_steps)
+    venv.seed(7)
+    venv.reset()
+    wrapped = rlhp.LearnedReward(preset.make_env(), pendulum)
+    wrapped.reset(seed=7)
+    rng = np.random.default_rng(0)
+    r_run, r_wrapper, true_run, true_wrapper = [], [], [], []
+    for _ in range(450):  # over two episode ends (200 steps each)
+        action = rng.uniform(-2, 2, size=(1, 1)).astype(np.float32)
+        _, reward, _, infos = venv.step(action)
+        _, r_hat, terminated, truncated, info = wrapped.step(action[0])
+        if terminated or truncated:
+            wrapped.reset()
+        r_run.append(reward[0])
+        r_wrapper.append(r_hat)
+        true_run.append(infos[0]["true_reward"])
+        true_wrapper.append(info["true_reward"])
+    assert np.array_equal(np.float32(r_wrapper), np.float32(r_run))
+    assert true_wrapper == true_run
+    assert not np.allclose(r_wrapper, true_wrapper)  # r̂ really replaced the reward
+
+
+def test_learned_reward_gives_0_for_a_non_finite_r_hat_as_the_run_did(pendulum, monkeypatch):
+    env = rlhp.LearnedReward(get_preset("Pendulum-v1").make_env(), pendulum)
+    monkeypatch.setattr(env.reward_model, "predict", lambda o, a: np.array([np.nan], np.float32))
+    env.reset(seed=0)
+    _, r_hat, _, _, info = env.step(np.zeros(1, np.float32))
+    assert r_hat == 0.0 and env.nonfinite_rewards == 1 and np.isfinite(info["true_reward"])
+
+
+def test_ppo_trained_on_the_learned_reward_beats_a_random_policy(pendulum):
+    preset = get_preset("Pendulum-v1")
+    venv = DummyVecEnv([lambda: rlhp.LearnedReward(preset.make_env(), pendulum)] * 4)
+    venv.seed(1)
+    agent = PPO("MlpPolicy", venv, seed=1, device="cpu", **hyperparameters("ppo", preset))
+    agent.learn(16_384)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return agent.predict(obs, deterministic=True)[0]
+
+    trained = evaluate(preset, policy, 10, 555).mean()
+    random = evaluate(preset, random_policy(preset, 3), 10, 555).mean()
+    # Measured: -738 against -1146; a wrong or constant r̂ leaves PPO no better than random.
+    assert trained > random + 200, (trained, random)
+
+
+def test_import_rlhp_stays_cheap():
+    code = (
+        "import sys, rlhp\n"
+        "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules\n"
+        "assert callable(rlhp.load) and 'torch' in sys.modules\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+# -- --video-every ------------------------------------------------------------------------------
+
+
+def test_video_every_writes_clips_and_changes_nothing_else(pendulum, tmp_path):
+    run_dir = tmp_path / "with-videos"
+    summary = train(TrainConfig(run_dir=str(run_dir), video_every=6000, **PENDULUM))
+    clips = sorted(p.name for p in (run_dir / "videos").iterdir())
+    assert clips == ["step-0000006000.mp4", "step-0000012000.mp4"]
+    assert decoded_frames(run_dir / "videos" / clips[0])[:2] == (200, 20.0)  # 10 s at 20 steps/s
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (events,) = {p.parent for p in (run_dir / "tb").rglob("events.out.tfevents.*")}
+    acc = EventAccumulator(str(events), size_guidance={"images": 0}).Reload()
+    assert [e.step for e in acc.Images("policy/video")] == [6000, 12_000]
+
+    # The same run without clips: the same labels, reward model and returns.
+    plain = json.loads((pendulum / "summary.json").read_text())
+    for key in ("true_return", "labels_used", "reward_val_accuracy", "reward_true_correlation"):
+        assert summary[key] == plain[key], key
+
+    def curve(d: Path) -> list[str]:
+        with open(d / "evaluations.csv") as fh:
+            return [row["true_return_mean"] for row in csv.DictReader(fh)]
+
+    assert curve(run_dir) == curve(pendulum)
+
+
+def test_video_every_without_a_renderer_warns_and_the_run_goes_on(tmp_path, monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "disable")  # Gymnasium reads it when it first renders
+    cfg = TrainConfig(env_id="InvertedPendulum-v5", steps=1000, labels=10, sync=True,
+                      eval_every=10**6, checkpoint_every=10**6, final_eval_episodes=1,
+                      video_every=400, run_dir=str(tmp_path / "run"), progress=False)  # fmt: skip
+    with pytest.warns(UserWarning, match="--video-every: cannot render InvertedPendulum-v5"):
+        summary = train(cfg)
+    assert summary["env_steps"] == 1000
+    assert not (tmp_path / "run" / "videos").exists()
+
+
+# -- bad input ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", ["video", "evaluate", "status"])
+def test_not_a_run_directory(tmp_path, command):
+    proc = rlhp_cli(command, str(tmp_path))
+    assert_one_line_error(proc.returncode, proc.stderr, "is not an rlhp run directory")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["video", "--checkpoint", "123"], "no checkpoint at step 123 (it has: 8000, 12000)"),
+        (["evaluate", "--checkpoint", "123"], "no checkpoint at step 123"),
+        (["video", "--episodes", "0"], "--episodes must be positive"),
+        (["video", "--seconds", "-1"], "--seconds must be positive"),
+        (["evaluate", "--episodes", "0"], "--episodes must be positive"),
+        (["evaluate", "--as-final", "--seed", "3"], "--as-final sets the seeds"),
+    ],
+)
+def test_bad_input_is_one_line(pendulum, capsys, args, message):
+    command, *rest = args
+    code, _, err = run_main(capsys, command, str(pendulum), *rest)
+    assert_one_line_error(code, err, message)
+
+
+def test_a_run_without_checkpoints(pendulum, tmp_path, capsys):
+    copy = tmp_path / "no-checkpoints"
+    shutil.copytree(pendulum, copy)
+    shutil.rmtree(copy / "checkpoints")
+    for command in ("video", "evaluate"):
+        code, _, err = run_main(capsys, command, str(copy))
+        assert_one_line_error(code, err, "has no checkpoint yet")
+    code, _, err = run_main(capsys, "evaluate", str(copy), "--as-final")
+    assert_one_line_error(code, err, "has no checkpoint yet")
+
+
+@pytest.mark.parametrize(
+    "gl, message",
+    [("disable", "cannot render InvertedPendulum-v5"), ("no-such-gl", "cannot render: ")],
+)
+def test_no_renderer(inverted_pendulum, tmp_path, gl, message):
+    env = dict(os.environ, MUJOCO_GL=gl)
+    proc = rlhp_cli("video", str(inverted_pendulum), "--out", str(tmp_path / "x.mp4"), env=env)
+    assert_one_line_error(proc.returncode, proc.stderr, message)
+    assert not list(tmp_path.iterdir())  # not even a half-written file
+
+
+def test_learned_reward_refuses_another_task(pendulum):
+    with pytest.raises(RlhpError, match="reward model takes observations"):
+        rlhp.LearnedReward(gym.make("CartPole-v1"), pendulum)
