@@ -5,6 +5,7 @@ from __future__ import annotations
 import http.client
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -203,7 +204,10 @@ def test_clips_are_served_only_from_the_clips_folder(client: Client, run_dir: Pa
     assert status == 200
     status, headers, body = client.get(pair["left"]["url"])
     assert status == 200 and headers["Content-Type"] == "image/jpeg" and body[:2] == b"\xff\xd8"
-    status, _, body = client.get(pair["left"]["url"].replace(".jpg", ".json"))
+    # The sprite's name carries a hash of the segment's content; its metadata is per segment.
+    meta_url = re.sub(r"-[0-9a-f]{16}\.jpg", ".json", pair["left"]["url"])
+    assert meta_url != pair["left"]["url"]
+    status, _, body = client.get(meta_url)
     assert status == 200 and json.loads(body)["frames"] == 5
     (run_dir / "secret.txt").write_text("secret")
     (run_dir / "clips" / "segment-77.jpg").symlink_to(run_dir / "secret.txt")
