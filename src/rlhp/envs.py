@@ -62,6 +62,23 @@ def physics_state(env: gym.Env) -> np.ndarray | None:
     return np.concatenate([data.qpos, data.qvel]).astype(np.float64)
 
 
+def aim_at_robot(env: gym.Env) -> None:
+    """Aim a MuJoCo env's free render camera at the robot's root body (call before each render).
+
+    Gymnasium's locomotion tasks render through a free camera aimed where the robot starts: a
+    robot that runs leaves the picture within seconds (HalfCheetah after ~100 steps). Envs with
+    a fixed or named camera, and non-MuJoCo envs, are left alone.
+    """
+    unwrapped: Any = env.unwrapped
+    renderer = getattr(unwrapped, "mujoco_renderer", None)
+    if renderer is None or renderer.camera_id not in (None, -1):
+        return
+    viewer = renderer._get_viewer(unwrapped.render_mode)
+    cam = getattr(viewer, "cam", None)
+    if cam is not None and cam.type == 0:  # mjCAMERA_FREE
+        cam.lookat[:] = unwrapped.data.xpos[1]  # body 0 is the world, 1 the robot's root
+
+
 def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
     """Restore a state captured by :func:`physics_state` (used to render clips)."""
     unwrapped: Any = env.unwrapped  # a MujocoEnv (it has ``model`` and ``set_state``)

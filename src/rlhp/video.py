@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from rlhp.envs import aim_at_robot
 from rlhp.errors import RlhpError
 from rlhp.rundir import RunDir
 
@@ -206,6 +207,8 @@ def _render_env(preset: EnvPreset, seed: int) -> tuple[Any, Any, np.ndarray]:
     try:
         env = preset.make_env(render_mode="rgb_array")
         obs, _ = env.reset(seed=seed)
+        env.render()  # makes the viewer
+        aim_at_robot(env)  # a running robot stays in the picture
         frame = env.render()
     except Exception as exc:
         failure = f"cannot render {preset.env_id}: {_first_line(exc)}"
@@ -312,6 +315,7 @@ def record(
                     lines.append(
                         f"learned reward  {r_hat:+9.3f}   return {out.learned_returns[-1]:+10.2f}"
                     )
+                aim_at_robot(env)
                 frame = panel(env.render(), lines)
                 for sink in sinks:
                     sink.add(frame)
