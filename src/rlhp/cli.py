@@ -22,6 +22,18 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
 
 
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """``RUN_DIR`` and ``--checkpoint STEP``: the arguments of the commands that read a run."""
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
+    p.add_argument(
+        "--checkpoint",
+        type=int,
+        default=None,
+        metavar="STEP",
+        help="env step of the checkpoint (default: the newest)",
+    )
+
+
 def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "train",

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rlhp.cli import add_run_arguments
 from rlhp.errors import RlhpError
 
 # The policy's throughput is measured over this many of the newest segments.
@@ -341,14 +342,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "on the true reward; episode k starts from seed SEED + k."
         ),
     )
-    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
-    p.add_argument(
-        "--checkpoint",
-        type=int,
-        default=None,
-        metavar="STEP",
-        help="env step of the checkpoint (default: the newest)",
-    )
+    add_run_arguments(p)
     p.add_argument(
         "--episodes",
         type=int,

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from rlhp.cli import add_run_arguments
 from rlhp.envs import aim_at_robot
 from rlhp.errors import RlhpError
 from rlhp.rundir import RunDir
@@ -390,14 +391,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "RUN_DIR/videos/policy-step-N.mp4."
         ),
     )
-    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
-    p.add_argument(
-        "--checkpoint",
-        type=int,
-        default=None,
-        metavar="STEP",
-        help="env step of the checkpoint (default: the newest)",
-    )
+    add_run_arguments(p)
     p.add_argument("--episodes", type=int, default=None, help="episodes (default: 1)")
     p.add_argument(
         "--seconds",
