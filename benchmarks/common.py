@@ -31,10 +31,20 @@ def rss_mb(proc: psutil.Process) -> float:
     return total / 2**20
 
 
+def store_mb(run_dir: Path) -> float:
+    """Size of a run's store on disk (the database and its write-ahead log), in MiB."""
+    total = 0
+    for name in ("rlhp.sqlite", "rlhp.sqlite-wal"):
+        with contextlib.suppress(FileNotFoundError):
+            total += (run_dir / name).stat().st_size
+    return total / 2**20
+
+
 @dataclass
 class TrainResult:
     summary: dict
     rss: list[tuple[float, float]] = field(default_factory=list)  # (seconds, MiB)
+    store: list[tuple[float, float]] = field(default_factory=list)  # (seconds, MiB on disk)
 
     def rss_tenths(self) -> tuple[float | None, float | None]:
         """Peak memory in the first and in the last tenth of the run."""
@@ -53,6 +63,7 @@ def train(
     """
     summary_path = run_dir / "summary.json"
     samples: list[tuple[float, float]] = []
+    sizes: list[tuple[float, float]] = []
     if not summary_path.exists():
         cmd = [sys.executable, "-m", "rlhp.cli", "train", *args, "--run-dir", str(run_dir)]
         run_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -67,11 +78,17 @@ def train(
             )
             ps = psutil.Process(proc.pid)
             while proc.poll() is None:
-                samples.append((round(time.time() - started, 1), round(rss_mb(ps), 1)))
+                now = round(time.time() - started, 1)
+                samples.append((now, round(rss_mb(ps), 1)))
+                sizes.append((now, round(store_mb(run_dir), 2)))
                 time.sleep(sample_seconds)
         if proc.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed; see {log_path}")
         (run_dir / "rss.json").write_text(json.dumps(samples))
-    elif (run_dir / "rss.json").exists():
-        samples = [tuple(s) for s in json.loads((run_dir / "rss.json").read_text())]
-    return TrainResult(json.loads(summary_path.read_text()), samples)
+        (run_dir / "store-size.json").write_text(json.dumps(sizes))
+    else:
+        if (run_dir / "rss.json").exists():
+            samples = [tuple(s) for s in json.loads((run_dir / "rss.json").read_text())]
+        if (run_dir / "store-size.json").exists():
+            sizes = [tuple(s) for s in json.loads((run_dir / "store-size.json").read_text())]
+    return TrainResult(json.loads(summary_path.read_text()), samples, sizes)

@@ -32,3 +32,5 @@ fi
 # data files are needed, so none of its own dependencies. Last, so that no later pip
 # install reports its missing ones.
 pip install -q --no-deps "rl_zoo3>=2.3,<3"
+# MinAtar's games (rlhp.pixels): its game logic only, not its plotting dependencies.
+pip install -q --no-deps "minatar==1.0.15"

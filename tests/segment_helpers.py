@@ -20,8 +20,11 @@ def step_segment(
         actions.append(action)
         rewards.append(r)
         states.append(info.get("render_state"))
+    stacked = np.asarray(obs)
+    if np.issubdtype(stacked.dtype, np.floating):  # frames keep their dtype, as in a run
+        stacked = stacked.astype(np.float32)
     return Segment(
-        obs=np.asarray(obs, dtype=np.float32),
+        obs=stacked,
         actions=np.asarray(actions),
         true_rewards=np.asarray(rewards, dtype=np.float32),
         states=None if states[0] is None else np.asarray(states),

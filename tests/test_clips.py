@@ -137,8 +137,9 @@ def test_image_observations_are_shown_as_they_are(tmp_path: Path) -> None:
         clip = renderer.clip(segment)
     finally:
         renderer.close()
-    assert clip.kind == "pixels" and clip.frames == 6 and clip.width == 32
-    frames = tiles(tmp_path / "clips" / clip.name, clip)
+    # Enlarged by whole pixels to at least 200 on a side: 7 × 32.
+    assert clip.kind == "pixels" and clip.frames == 6 and clip.width == clip.height == 224
+    frames = [t[3::7, 3::7] for t in tiles(tmp_path / "clips" / clip.name, clip)]
     # JPEG is lossy: the tiles are close to the observations, not equal.
     assert np.abs(frames[4].astype(int) - obs[4].astype(int)).mean() < 8
     assert np.abs(frames[4].astype(int) - obs[0].astype(int)).mean() > 20

@@ -65,6 +65,10 @@ def hyperparameters(algo: str, preset: EnvPreset) -> dict[str, Any]:
         from torch import nn
 
         policy_kwargs["activation_fn"] = getattr(nn, _ACTIVATIONS[activation])
+    extractor = policy_kwargs.get("features_extractor_class")
+    if isinstance(extractor, str):  # "module:Class", so that presets stay plain data
+        module, _, name = extractor.partition(":")
+        policy_kwargs["features_extractor_class"] = getattr(importlib.import_module(module), name)
     if policy_kwargs:
         kwargs["policy_kwargs"] = policy_kwargs
     return kwargs
@@ -76,16 +80,32 @@ def make_agent(
     preset: EnvPreset,
     seed: int,
     tensorboard_log: str | None = None,
+    device: str = "cpu",
 ) -> BaseAlgorithm:
-    """A fresh agent on ``venv`` with the preset's hyperparameters."""
+    """A fresh agent on ``venv`` with the preset's policy and hyperparameters."""
     check_action_space(algo, venv.action_space, preset.env_id)
     cls = algo_class(algo)
     return cls(
-        "MlpPolicy",
+        preset.policy,
         venv,
         seed=seed,
-        device="cpu",
+        device=device,
         verbose=0,
         tensorboard_log=tensorboard_log,
         **hyperparameters(algo, preset),
     )
+
+
+def resolve_device(device: str, preset: EnvPreset) -> str:
+    """``--device``: ``auto`` is CUDA for pixel tasks (a CNN policy) when a GPU is there, else
+    the CPU (an MLP of MuJoCo's size runs faster on the CPU than through a GPU's launches)."""
+    if device == "auto":
+        import torch
+
+        return "cuda" if preset.policy == "CnnPolicy" and torch.cuda.is_available() else "cpu"
+    if device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise RlhpError("--device cuda: no CUDA GPU is available to torch here")
+    return device

@@ -41,15 +41,41 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Train an agent from a teacher's preferences over clips of its own behaviour. "
             f"With no options: {C.DEFAULT_ENV}, {C.DEFAULT_STEPS} steps, {C.DEFAULT_LABELS} "
-            "synthetic labels."
+            "synthetic labels. Tasks with their own scale (Atari, MinAtar) bring their own "
+            "defaults for the options not given."
         ),
     )
     p.add_argument("--env", dest="env_id", default=C.DEFAULT_ENV, help="Gymnasium env id")
-    p.add_argument("--steps", type=_integer, default=C.DEFAULT_STEPS, help="env step budget")
-    p.add_argument("--labels", type=_integer, default=C.DEFAULT_LABELS, help="label budget")
+    p.add_argument(
+        "--steps", type=_integer, default=None, help=f"env step budget (default {C.DEFAULT_STEPS})"
+    )
+    p.add_argument(
+        "--labels", type=_integer, default=None, help=f"label budget (default {C.DEFAULT_LABELS})"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--run-dir", default=None, help="run directory (default: runs/ENV-sSEED)")
-    p.add_argument("--algo", default="ppo", help="|".join(C.ALGOS))
+    p.add_argument("--algo", default=None, help="|".join(C.ALGOS) + " (default ppo)")
+    p.add_argument(
+        "--device", default=None, help="|".join(C.DEVICES) + " for the policy and r̂ (default auto)"
+    )
+    p.add_argument(
+        "--initial-labels",
+        type=_integer,
+        default=None,
+        help="labels from the random policy before RL (default: 25%% of --labels)",
+    )
+    p.add_argument(
+        "--pretrain-epochs",
+        type=_integer,
+        default=None,
+        help="epochs of reward pre-training on the first labels (default: 200, the paper's)",
+    )
+    p.add_argument(
+        "--label-window",
+        type=_integer,
+        default=None,
+        help="fit r̂ on the most recent this many labels (default: all)",
+    )
     p.add_argument(
         "--teacher",
         default="oracle",
@@ -99,13 +125,16 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
-    cfg = C.TrainConfig(
-        env_id=args.env_id,
+    cfg = C.TrainConfig.for_env(
+        args.env_id,
         steps=args.steps,
         labels=args.labels,
         seed=args.seed,
-        run_dir=args.run_dir or f"runs/{args.env_id}-s{args.seed}",
+        run_dir=args.run_dir or f"runs/{args.env_id.replace('/', '-')}-s{args.seed}",
         algo=args.algo,
+        device=args.device,
+        initial_labels=args.initial_labels,
+        label_window=args.label_window,
         teacher=args.teacher,
         selection=args.selection,
         reward=args.reward,
@@ -114,7 +143,7 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         n_envs=args.n_envs,
         segment_steps=args.segment_steps,
         progress=not args.no_progress,
-        relabel_replay=args.relabel_replay,
+        relabel_replay=args.relabel_replay or None,
         video_every=args.video_every,
     )
     if args.max_label_lag is not None:
@@ -125,6 +154,10 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         cfg.checkpoint_every = args.checkpoint_every
     if args.eval_every is not None:
         cfg.eval_every = args.eval_every
+    if args.pretrain_epochs is not None:
+        if args.pretrain_epochs < 1:
+            raise RlhpError(f"--pretrain-epochs must be positive, got {args.pretrain_epochs}")
+        cfg.fit.pretrain_epochs = args.pretrain_epochs
     cfg.validate()
     return cfg
 

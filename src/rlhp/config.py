@@ -15,6 +15,7 @@ from rlhp.teachers import SIMULATED_TEACHERS
 # Each list of names lives beside what it names; these are the CLI's views of them.
 SELECTIONS = tuple(SELECTORS)
 SYNTHETIC_TEACHERS = tuple(SIMULATED_TEACHERS)
+DEVICES = ("auto", "cpu", "cuda")
 ABLATIONS = (
     "random-queries",
     "no-ensemble",
@@ -76,6 +77,13 @@ class TrainConfig:
     segment_steps: int | None = None
     # Paper A.1: 25% of the labels come from the random initial policy.
     initial_label_fraction: float = 0.25
+    # A number of labels from the random policy instead of a fraction (Atari, A.2: 500).
+    initial_labels: int | None = None
+    # Fit on the most recent this many labels only (Atari, A.2: 3,000); None keeps all.
+    label_window: int | None = None
+    # Where the policy and the reward model compute: auto (CUDA for pixel tasks when there is
+    # a GPU, else the CPU), cpu or cuda.
+    device: str = "auto"
     label_rate_c: float | None = None
     # Paper §2.2.4: draw many more candidate pairs than queries and keep the most disputed.
     candidate_factor: int = 10
@@ -134,6 +142,32 @@ class TrainConfig:
             raise RlhpError(f"--seed must be non-negative, got {self.seed}")
         if self.video_every is not None and self.video_every <= 0:
             raise RlhpError(f"--video-every must be positive, got {self.video_every}")
+        if self.initial_labels is not None and self.initial_labels < 0:
+            raise RlhpError(f"--initial-labels must be non-negative, got {self.initial_labels}")
+        if self.label_window is not None and self.label_window < 1:
+            raise RlhpError(f"--label-window must be positive, got {self.label_window}")
+        if self.device not in DEVICES:
+            raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
+
+    def initial_fraction(self) -> float:
+        """The share of the label budget asked for on the random policy's segments."""
+        if self.initial_labels is None:
+            return self.initial_label_fraction
+        return min(1.0, self.initial_labels / self.labels) if self.labels else 0.0
+
+    @classmethod
+    def for_env(cls, env_id: str, **given: Any) -> TrainConfig:
+        """A config for ``env_id``: the task's own defaults (its preset's ``run_defaults``, e.g.
+        Atari's 10M steps, A2C and 5,500 labels), then the values ``given``."""
+        from rlhp.presets import PRESETS
+
+        preset = PRESETS.get(env_id)
+        values = dict(preset.run_defaults) if preset is not None else {}
+        values.update({k: v for k, v in given.items() if v is not None})
+        fit = values.pop("fit", {})
+        if isinstance(fit, dict):  # a preset's changes to the fitting defaults
+            fit = RewardFitConfig(**fit)
+        return cls(env_id=env_id, fit=fit, **values)
 
     def apply_ablation(self) -> TrainConfig:
         """The paper's ablations (§3.3) as switches of the same system."""
@@ -148,6 +182,7 @@ class TrainConfig:
             self.selection = "random"
         elif a == "no-online-queries":
             self.initial_label_fraction = 1.0
+            self.initial_labels = None
         elif a == "no-regularization":
             self.fit.adaptive_l2 = False
             self.fit.l2_init = 0.0

@@ -19,6 +19,9 @@ Policy = Callable[[np.ndarray], np.ndarray]
 def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> np.ndarray:
     """True returns of ``n_episodes`` fixed-horizon episodes, run side by side.
 
+    Where the env plays on after a game over (:class:`rlhp.pixels.ContinuousPlay`, Atari and
+    MinAtar), an episode's return is its first game's score (within the horizon).
+
     Args:
         preset: builds the env (fixed horizon, so every episode lasts ``preset.horizon`` steps).
         policy: maps a batch of raw observations ``(n, ...)`` to a batch of actions.
@@ -30,10 +33,12 @@ def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> n
         venv.seed(seed)
         obs: Any = venv.reset()
         returns = np.zeros(n_episodes)
+        playing = np.ones(n_episodes, dtype=bool)
         for _ in range(preset.horizon):
             obs, _, dones, infos = venv.step(policy(obs))
-            returns += [info["true_reward"] for info in infos]
-            if dones.all():
+            returns += playing * np.array([info["true_reward"] for info in infos])
+            playing &= ~np.array([bool(info.get("game_over")) for info in infos])
+            if dones.all() or not playing.any():
                 break
         return returns
     finally:

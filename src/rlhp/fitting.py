@@ -24,6 +24,8 @@ class RewardFitter:
         model: the ensemble being fitted (owned by whoever runs the fitting).
         models_dir: where version snapshots are written (``reward-vNNNNN.pt``).
         val_fraction: held-out share of labels (paper: 1/e).
+        window: fit on the most recent this many labels only (Atari, A.2: 3,000); ``None``
+            keeps every label. Older labels' segments are let go, so memory stays bounded.
         norm_segments: recent segments whose steps set each member's normalisation.
     """
 
@@ -33,21 +35,25 @@ class RewardFitter:
         model: RewardModel,
         models_dir: Path,
         val_fraction: float,
+        window: int | None = None,
         norm_segments: int = 500,
     ) -> None:
         self.store = store
         self.model = model
         self.models_dir = Path(models_dir)
         self.val_fraction = val_fraction
+        self.window = window
         self.norm_segments = norm_segments
         self._pairs: list[tuple[Segment, Segment, float, int]] = []
+        self._pair_label: list[int] = []  # for each pair, the index of its label (0, 1, ...)
         self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
         self._labelled_ids: set[int] = set()  # every segment a label was given on
         self._last_label = 0
         self.rejected_fits = 0  # fits not published because their loss or weights were not finite
 
     def dataset(self) -> PreferenceData | None:
-        """All labels so far (new ones are read incrementally); ``None`` if none is usable."""
+        """All labels so far, or the most recent ``window`` (new ones are read incrementally);
+        ``None`` if none is usable."""
         new = self.store.labels(after_id=self._last_label)
         if new:
             segs = self.store.get_segments([i for lab in new for i in lab.segment_ids])
@@ -60,8 +66,16 @@ class RewardFitter:
                 # §2.2.3); "incomparable" orders none. A two-clip label is one (left, right, μ).
                 for i, j, mu in lab.judgement.pairs():
                     self._pairs.append((shown[i], shown[j], mu, lab.query_id))
-            self._n_labels += len(new)
+                    self._pair_label.append(self._n_labels)
+                self._n_labels += 1
             self._last_label = new[-1].id
+            if self.window is not None:
+                first = self._n_labels - self.window
+                keep = next(
+                    (n for n, lab_i in enumerate(self._pair_label) if lab_i >= first),
+                    len(self._pair_label),
+                )
+                del self._pairs[:keep], self._pair_label[:keep]
         try:
             return PreferenceData.build(self._pairs, self.val_fraction)
         except ValueError:

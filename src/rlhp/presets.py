@@ -27,8 +27,10 @@ with ``spawn``, so they run none of the caller's registrations):
 
 from __future__ import annotations
 
+import functools
 import pickle
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -45,7 +47,15 @@ from rlhp.envs import (
     split_env_id,
 )
 from rlhp.errors import RlhpError
-from rlhp.zoo import hyperparams_dir, zoo_values
+from rlhp.pixels import (
+    END_PENALTY,
+    MINATAR_GAMES,
+    atari_wrappers,
+    minatar_wrappers,
+    register_atari,
+    register_minatar,
+)
+from rlhp.zoo import LinearSchedule, hyperparams_dir, zoo_values
 
 # Paper A.1: segments of 1.5 s of simulated time, "which varies from 15 to 60 timesteps".
 SEGMENT_SECONDS = 1.5
@@ -86,6 +96,17 @@ class EnvPreset:
     # env's registration (a spawned worker) can make it; ``None`` in the paper presets, whose
     # envs Gymnasium registers in every process.
     env_spec: EnvSpec | None = None
+    # Pixel tasks (:mod:`rlhp.pixels`): called before the env is made (registers its ids), and
+    # wraps the env as made (preprocessing, masks, endless play) before rlhp's own wrappers.
+    # Module-level functions or ``functools.partial`` of them, so a preset still pickles. A
+    # wrapped env keeps its own time limit; ``horizon`` then only bounds evaluation and clips.
+    register: Callable[[], None] | None = None
+    wrap: Callable[[gym.Env], gym.Env] | None = None
+    # The Stable-Baselines3 policy class by name ("CnnPolicy" for frames).
+    policy: str = "MlpPolicy"
+    # Values of :class:`rlhp.config.TrainConfig` this task wants where the user gave none
+    # (``steps``, ``labels``, ``initial_labels``, ``eval_every``, ...).
+    run_defaults: dict[str, Any] = field(default_factory=dict)
 
     def normalize_for(self, algo: str) -> bool:
         """Whether ``algo`` trains under ``VecNormalize`` (its own entry, else ``normalize``)."""
@@ -94,13 +115,18 @@ class EnvPreset:
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """One environment with the fixed horizon and the true reward recorded in ``info``."""
         quiet_repeated_mujoco_warnings()
+        if self.register is not None:
+            self.register()
         ensure_registered(self.env_id, self.env_spec)
-        env = gym.make(
-            self.env_id,
-            max_episode_steps=self.horizon,
-            render_mode=render_mode,
-            **self.env_kwargs,
-        )
+        if self.wrap is None:
+            env = gym.make(
+                self.env_id,
+                max_episode_steps=self.horizon,
+                render_mode=render_mode,
+                **self.env_kwargs,
+            )
+        else:
+            env = self.wrap(gym.make(self.env_id, render_mode=render_mode, **self.env_kwargs))
         env = FixedHorizon(env, self.horizon)
         return TrueReward(env, self.action_penalty)
 
@@ -384,6 +410,158 @@ PRESETS: dict[str, EnvPreset] = {
         ),
     ]
 }
+
+
+# -- pixels: Atari (paper §3.1.2, A.2) and MinAtar --------------------------------------------
+
+# Paper A.2: 25-step segments (1.7 s at 15 agent steps per second), the label rate
+# ∝ 5·10⁶ / (T + 5·10⁶), 500 labels from the random policy before RL, and r̂ normalised to a
+# standard deviation of 0.05.
+ATARI_SEGMENT_STEPS = 25
+ATARI_LABEL_RATE_C = 5e6
+ATARI_INITIAL_LABELS = 500
+ATARI_REWARD_STD = 0.05
+# Paper §3.1.2: 10M steps, and 5.5k labels in its main comparison with the true reward.
+ATARI_STEPS = 10_000_000
+ATARI_LABELS = 5_500
+
+# Paper A.2's A2C: 16 envs, n = 5, lr 7·10⁻⁴ decaying linearly, entropy 0.01, RMSProp
+# (α = 0.99, ε = 10⁻⁵), γ = 0.99; SB3's A2C uses RMSProp with α = 0.99 by default.
+_PAPER_A2C = {
+    "n_steps": 5,
+    "learning_rate": LinearSchedule(7e-4),
+    "ent_coef": 0.01,
+    "gamma": 0.99,
+    "vf_coef": 0.5,
+    "use_rms_prop": True,
+    "rms_prop_eps": 1e-5,
+}
+# rl-baselines3-zoo's PPO on Atari (hyperparams/ppo.yml "atari"): 8 envs.
+_ZOO_PPO_ATARI = {
+    "n_steps": 128,
+    "n_epochs": 4,
+    "batch_size": 256,
+    "learning_rate": LinearSchedule(2.5e-4),
+    "clip_range": LinearSchedule(0.1),
+    "vf_coef": 0.5,
+    "ent_coef": 0.01,
+}
+
+# Rows and columns (84×84, after preprocessing) that show the score, read off each game's
+# frames; BeamRider's block includes its count of enemies left, Enduro's its speedometer and
+# odometer panel (A.2 names both).
+_ATARI_MASKS: dict[str, tuple[tuple[int, int, int, int], ...]] = {
+    "BeamRider": ((0, 17, 0, 84),),
+    "Breakout": ((0, 6, 0, 84),),
+    "Enduro": ((62, 84, 0, 84),),
+    "Pong": ((0, 8, 0, 84),),
+    "Qbert": ((0, 12, 0, 84),),
+    "Seaquest": ((0, 7, 0, 84),),
+    "SpaceInvaders": ((0, 10, 0, 84),),
+}
+_ATARI_INSTRUCTIONS = {
+    "BeamRider": "Select the clip in which the ship destroys more enemies and is not hit.",
+    "Breakout": "Select the clip in which the paddle hits the ball and more bricks are broken; missing the ball is bad.",
+    "Enduro": "Select the clip in which the car passes more cars and does not crash or slow down.",
+    "Pong": "Select the clip in which the green paddle (right) returns the ball and scores more points.",
+    "Qbert": "Select the clip in which Q*bert changes the colour of more cubes and does not fall off or get caught.",
+    "Seaquest": "Select the clip in which the submarine shoots more enemies, rescues divers and surfaces before its air runs out.",
+    "SpaceInvaders": "Select the clip in which the cannon shoots more invaders and is not hit.",
+}
+
+
+def _atari(game: str) -> EnvPreset:
+    # A.2: the end of a game is penalised in every game but Pong (whose game lasts to 21 points).
+    penalty = 0.0 if game == "Pong" else END_PENALTY
+    return EnvPreset(
+        env_id=f"ALE/{game}-v5",
+        # Bounds an evaluation game and a clip (10⁴ agent steps, 11 minutes of play).
+        horizon=10_000,
+        segment_steps=ATARI_SEGMENT_STEPS,
+        # The emulator's every frame (AtariPreprocessing skips), no sticky actions (the paper's
+        # Gym Atari had none).
+        env_kwargs={"frameskip": 1, "repeat_action_probability": 0.0},
+        label_rate_c=ATARI_LABEL_RATE_C,
+        reward_std=ATARI_REWARD_STD,
+        n_envs=16,
+        algo_n_envs={"ppo": 8},
+        normalize=False,
+        instructions=_ATARI_INSTRUCTIONS[game],
+        algo_kwargs={"a2c": _PAPER_A2C, "ppo": _ZOO_PPO_ATARI},
+        register=register_atari,
+        wrap=functools.partial(atari_wrappers, regions=_ATARI_MASKS[game], end_penalty=penalty),
+        policy="CnnPolicy",
+        run_defaults={
+            "algo": "a2c",
+            "steps": ATARI_STEPS,
+            "labels": ATARI_LABELS,
+            "initial_labels": ATARI_INITIAL_LABELS,
+            "eval_every": 250_000,
+            "checkpoint_every": 500_000,
+            # Paper A.2: fitting uses the most recent 3,000 labels.
+            "label_window": 3_000,
+        },
+    )
+
+
+# MinAtar's games at CPU scale: PPO with a small CNN over the 10×10 grid (one 3×3 convolution,
+# 16 filters, as in MinAtar's own baselines), the paper's Atari label settings scaled to 1M steps.
+_MINATAR_PPO = {
+    "n_steps": 128,
+    "n_epochs": 4,
+    "batch_size": 256,
+    "learning_rate": 2.5e-4,
+    "clip_range": 0.2,
+    "ent_coef": 0.01,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "policy_kwargs": {
+        "features_extractor_class": "rlhp.policies:SmallFrameCNN",
+        "normalize_images": False,
+        "net_arch": [],
+    },
+}
+_MINATAR_INSTRUCTIONS = {
+    "Asterix": "Select the clip in which the player (yellow) collects more treasure and avoids the enemies.",
+    "Breakout": "Select the clip in which the paddle keeps the ball in play and more bricks are broken.",
+    "Freeway": "Select the clip in which the chicken crosses the road more often without being hit.",
+    "Seaquest": "Select the clip in which the submarine shoots more enemies, rescues divers and surfaces in time.",
+    "SpaceInvaders": "Select the clip in which the cannon shoots more aliens and is not hit.",
+}
+
+
+def _minatar(game: str) -> EnvPreset:
+    return EnvPreset(
+        env_id=f"MinAtar/{game}-v1",
+        horizon=2_000,
+        segment_steps=ATARI_SEGMENT_STEPS,
+        label_rate_c=ATARI_LABEL_RATE_C / 10,
+        reward_std=ATARI_REWARD_STD,
+        n_envs=8,
+        normalize=False,
+        instructions=_MINATAR_INSTRUCTIONS[game],
+        algo_kwargs={
+            "ppo": _MINATAR_PPO,
+            "a2c": {**_PAPER_A2C, "policy_kwargs": _MINATAR_PPO["policy_kwargs"]},
+        },
+        register=register_minatar,
+        wrap=functools.partial(minatar_wrappers, end_penalty=END_PENALTY),
+        policy="CnnPolicy",
+        run_defaults={
+            "steps": 1_000_000,
+            "labels": 1_000,
+            "initial_labels": 200,
+            "eval_every": 100_000,
+            "eval_episodes": 8,
+            "label_window": 3_000,
+            # On 2 CPU cores a CNN fit step over 32 pairs of 25 frames takes ~0.3 s: shorter
+            # fits and a shorter pre-training than the paper's 200 epochs keep r̂ current.
+            "fit": {"batch_size": 32, "max_steps_per_fit": 50, "pretrain_epochs": 50},
+        },
+    )
+
+
+PRESETS.update({p.env_id: p for p in [*map(_atari, _ATARI_MASKS), *map(_minatar, MINATAR_GAMES)]})
 
 
 def _registered_spec(env_id: str) -> EnvSpec:

@@ -24,9 +24,14 @@ class LearnedRewardVecEnv(VecEnvWrapper):
     """Replace the env reward by ``reward_fn(obs, actions)`` and report finished segments.
 
     Args:
-        venv: environments whose ``info["true_reward"]`` holds the task's reward.
-        reward_fn: batched r̂ for ``(n_envs, ...)`` observations and actions; ``None`` keeps the
-            true reward (the ``--reward true`` baseline). It can be swapped at any time with
+        venv: environments whose ``info["true_reward"]`` holds the task's reward (and
+            ``info["label_reward"]``, where present, what synthetic teachers judge instead:
+            Atari's score with a penalty for a lost game, paper A.2).
+        reward_fn: batched r̂ for ``(n_envs, ...)`` observations and actions; ``None`` gives the
+            true reward (the ``--reward true`` baseline): ``info["label_reward"]`` where the env
+            sets it, the reward the synthetic teacher judges, so that the baseline and the
+            teacher want the same thing (Atari's endless play: without the end-of-game penalty
+            a true-reward agent has no reason to stay alive, a new game is as good as the old). It can be swapped at any time with
             :meth:`set_reward_fn` (a new reward-model version).
         segment_steps: segment length; ``on_segments`` receives each batch of finished segments.
 
@@ -66,13 +71,18 @@ class LearnedRewardVecEnv(VecEnvWrapper):
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         assert self._obs is not None and self._actions is not None, "step before reset"
-        true = np.array([info["true_reward"] for info in infos], dtype=np.float32)
+        true = np.array(
+            [info.get("label_reward", info["true_reward"]) for info in infos], dtype=np.float32
+        )
         if self.on_segments is not None:
             states = [info.get("render_state") for info in infos]
             done = self.cutter.add(self._obs, self._actions, true, dones, self.env_steps, states)
             if done:
                 self.on_segments(done)
-        if self.reward_fn is not None:
+        if self.reward_fn is None:
+            if "label_reward" in infos[0]:
+                rewards = true
+        else:
             # One batched forward pass for the whole VecEnv step.
             rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
             assert rewards.shape == (self.num_envs,), f"r̂ has shape {rewards.shape}"

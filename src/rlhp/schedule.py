@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rlhp.config import TrainConfig
+    from rlhp.presets import EnvPreset
 
 
 @dataclass(frozen=True)
@@ -26,6 +31,12 @@ class LabelSchedule:
             raise ValueError(f"invalid schedule {self}")
         if not 0.0 <= self.initial_fraction <= 1.0:
             raise ValueError(f"initial_fraction must be in [0, 1], got {self.initial_fraction}")
+
+    @classmethod
+    def for_run(cls, cfg: TrainConfig, preset: EnvPreset) -> LabelSchedule:
+        """The schedule of a run: its budget, the task's rate constant (2·10⁶ on MuJoCo, 5·10⁶
+        on Atari) and its first labels (a fraction, or a number such as Atari's 500)."""
+        return cls(cfg.labels, cfg.steps, cfg.initial_fraction(), preset.label_rate_c)
 
     @property
     def initial(self) -> int:

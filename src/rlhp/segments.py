@@ -59,10 +59,40 @@ def _stored_obs(obs: np.ndarray) -> np.ndarray:
     Integer and boolean observations (uint8 frames, MinAtar's bool grids) keep their dtype, a
     quarter of float32's space or less; the reward model casts them at its input. Floating ones
     (MuJoCo's are float64) are stored as float32, the precision the reward model computes in.
+    Stacked frames are held once each (:func:`compact_frames`).
     """
     if np.issubdtype(obs.dtype, np.floating):
         return obs.astype(np.float32, copy=False)
-    return obs
+    return compact_frames(obs)
+
+
+def stacked_frames(obs: np.ndarray) -> np.ndarray | None:
+    """The distinct frames of consecutive frame-stacked observations, else ``None``.
+
+    ``obs`` is ``(L, S, H, W)``: step ``t`` shows frames ``t .. t+S−1`` of a sequence when every
+    step's last ``S−1`` frames are the next step's first (Atari's 4 stacked frames, inside one
+    game). Then the ``L+S−1`` frames ``(L+S−1, H, W)`` hold the same content as the ``L·S``.
+    Integer and boolean frames only (exact comparison).
+    """
+    if obs.ndim < 4 or obs.dtype.kind not in "uib" or len(obs) < 2 or obs.shape[1] < 2:
+        return None
+    if not np.array_equal(obs[1:, :-1], obs[:-1, 1:]):
+        return None
+    return np.concatenate([obs[0], obs[1:, -1]])
+
+
+def frames_view(frames: np.ndarray, stack: int) -> np.ndarray:
+    """``(L+S−1, H, W)`` frames as the ``(L, S, H, W)`` stacked observations, without a copy
+    (a read-only view)."""
+    view = np.lib.stride_tricks.sliding_window_view(frames, stack, axis=0)  # (L, H, W, S)
+    return np.moveaxis(view, -1, 1)
+
+
+def compact_frames(obs: np.ndarray) -> np.ndarray:
+    """``obs`` as a view over its distinct frames where it is frame-stacked (a quarter of the
+    memory with 4 stacked frames), else ``obs`` itself."""
+    frames = stacked_frames(obs)
+    return obs if frames is None else frames_view(frames, obs.shape[1])
 
 
 @dataclass

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -27,7 +28,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
-from rlhp.agents import algo_class, check_action_space, make_agent
+from rlhp.agents import algo_class, check_action_space, make_agent, resolve_device
 from rlhp.callbacks import run_callbacks
 from rlhp.checkpoints import Checkpoints, RunState
 from rlhp.config import TrainConfig
@@ -99,12 +100,16 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
             "--run-dir"
         )
     preset = run_preset(cfg)
+    resolve_device(cfg.device, preset)  # --device cuda without a GPU: refused here, not later
     if preset.segment_steps > preset.horizon:
         raise RlhpError(
             f"segments of {preset.segment_steps} steps do not fit in {cfg.env_id}'s "
             f"{preset.horizon}-step episodes"
         )
-    env = preset.make_env()
+    try:
+        env = preset.make_env()
+    except gym.error.DependencyNotInstalled as exc:
+        raise RlhpError(f"{cfg.env_id}: {exc}") from None
     try:
         check_action_space(cfg.algo, env.action_space, cfg.env_id)
         if cfg.reward == "learned":
@@ -144,6 +149,7 @@ class Run:
         self.learned = cfg.reward == "learned"
         torch.set_num_threads(int(os.environ.get("RLHP_TORCH_THREADS", "1")))
         torch.manual_seed(cfg.seed)
+        self.device = resolve_device(cfg.device, preset)
 
         self.rundir.models.mkdir(parents=True, exist_ok=True)
         self.store = Store(self.rundir.root)
@@ -162,11 +168,14 @@ class Run:
         self.coordinator: Coordinator | None = None
         if self.learned:
             self.model = make_reward_model(
-                base.observation_space, base.action_space, cfg.fit, preset.reward_std, cfg.seed
+                base.observation_space,
+                base.action_space,
+                cfg.fit,
+                preset.reward_std,
+                cfg.seed,
+                self.device,
             )
-            schedule = LabelSchedule(
-                cfg.labels, cfg.steps, cfg.initial_label_fraction, preset.label_rate_c
-            )
+            schedule = LabelSchedule.for_run(cfg, preset)
             parts = (cfg, preset, self.rundir, self.store, self.model, schedule, self.state)
             extra = (self.status, self._log_scalars)
             if cfg.sync:
@@ -191,7 +200,9 @@ class Run:
             if preset.normalize_for(cfg.algo):
                 gamma = preset.algo_kwargs.get(cfg.algo, {}).get("gamma", 0.99)
                 self.train_env = VecNormalize(self.reward_env, gamma=gamma)
-            self.agent = make_agent(cfg.algo, self.train_env, preset, cfg.seed, self._tb())
+            self.agent = make_agent(
+                cfg.algo, self.train_env, preset, cfg.seed, self._tb(), self.device
+            )
             if plan.resume:
                 # Killed before its first checkpoint: the policy starts again, labels are kept.
                 self.curve.reset()
@@ -349,7 +360,10 @@ class Run:
         if self.model is not None and (ckpt / Checkpoints.REWARD).exists():
             self.model.load(ckpt / Checkpoints.REWARD)
         self.agent = algo_class(self.cfg.algo).load(
-            ckpt / Checkpoints.POLICY, env=self.train_env, device="cpu", tensorboard_log=self._tb()
+            ckpt / Checkpoints.POLICY,
+            env=self.train_env,
+            device=self.device,
+            tensorboard_log=self._tb(),
         )
         replay = ckpt / Checkpoints.REPLAY
         if replay.exists() and isinstance(self.agent, OffPolicyAlgorithm):

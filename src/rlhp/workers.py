@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from rlhp.agents import resolve_device
 from rlhp.asking import Asker
 from rlhp.config import TrainConfig
 from rlhp.errors import RlhpError
@@ -96,8 +97,9 @@ def new_model(cfg: TrainConfig, preset: EnvPreset) -> RewardModel:
     """A worker's own reward model, built from the env's spaces as the policy's is."""
     env = preset.make_env()
     try:
+        device = resolve_device(cfg.device, preset)
         return make_reward_model(
-            env.observation_space, env.action_space, cfg.fit, preset.reward_std, cfg.seed
+            env.observation_space, env.action_space, cfg.fit, preset.reward_std, cfg.seed, device
         )
     finally:
         env.close()
@@ -110,7 +112,7 @@ def _labeller(
     rundir = RunDir(run_dir)
     store = Store(run_dir, create=False)
     board = Board(store)
-    schedule = LabelSchedule(cfg.labels, cfg.steps, cfg.initial_label_fraction, preset.label_rate_c)
+    schedule = LabelSchedule.for_run(cfg, preset)
     follower = ModelFollower(store, new_model(cfg, preset), rundir.models)
     rng = np.random.default_rng([cfg.seed, 2, int(time.time())])
     maker = QueryMaker(
@@ -143,7 +145,7 @@ def _fitter(
     latest = store.latest_model()
     if latest is not None:  # a restart or a resume: go on from the newest version
         model.load(rundir.models / latest["path"])
-    fitter = RewardFitter(store, model, rundir.models, cfg.fit.val_fraction)
+    fitter = RewardFitter(store, model, rundir.models, cfg.fit.val_fraction, cfg.label_window)
     last_publish = time.time()
     while not stop():
         if model.fits == 0:

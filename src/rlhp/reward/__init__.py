@@ -7,16 +7,18 @@ import torch
 
 from rlhp.config import RewardFitConfig
 from rlhp.reward.data import PairTarget, PreferenceData
-from rlhp.reward.features import FeatureEncoder
+from rlhp.reward.features import FeatureEncoder, FrameEncoder, is_image_space
 from rlhp.reward.losses import AdaptiveL2, preference_loss
 from rlhp.reward.model import EnsembleRewardModel, FitResult, RewardModel
-from rlhp.reward.nets import EnsembleMLP
+from rlhp.reward.nets import EnsembleCNN, EnsembleMLP, EnsembleNetwork
 
 __all__ = [
     "AdaptiveL2",
+    "EnsembleCNN",
     "EnsembleMLP",
     "EnsembleRewardModel",
     "FeatureEncoder",
+    "FrameEncoder",
     "FitResult",
     "PairTarget",
     "PreferenceData",
@@ -32,18 +34,28 @@ def make_reward_model(
     cfg: RewardFitConfig,
     reward_std: float = 1.0,
     seed: int = 0,
+    device: str = "cpu",
 ) -> RewardModel:
     """The reward model for these spaces: the one place that chooses the network.
 
-    Input shapes come from the spaces. Today every space gets the paper's MuJoCo MLP (A.1) on
-    flat features; image observations will get the paper's CNN (A.2) here.
+    Input shapes come from the spaces. Frames (a ``(C, H, W)`` integer Box: Atari's stacked
+    grayscale, MinAtar's grid) get the paper's CNN on the observation alone (A.2; one
+    convolution for frames too small for four); every other space the paper's MuJoCo MLP (A.1)
+    on flat ``obs ‖ action`` features.
 
     Raises:
         TypeError: a space the reward networks cannot take.
     """
-    encoder = FeatureEncoder(observation_space, action_space)
     torch.manual_seed(seed)  # the members' initial weights
-    net = EnsembleMLP(
-        cfg.ensemble_size, encoder.dim, tuple(cfg.hidden), cfg.leaky_relu_slope, cfg.dropout
-    )
-    return EnsembleRewardModel(net, encoder, cfg, reward_std, seed)
+    net: EnsembleNetwork
+    encoder: FeatureEncoder | FrameEncoder
+    if is_image_space(observation_space):
+        encoder = FrameEncoder(observation_space, action_space)
+        c, h, w = encoder.shape
+        net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)
+    else:
+        encoder = FeatureEncoder(observation_space, action_space)
+        net = EnsembleMLP(
+            cfg.ensemble_size, encoder.dim, tuple(cfg.hidden), cfg.leaky_relu_slope, cfg.dropout
+        )
+    return EnsembleRewardModel(net, encoder, cfg, reward_std, seed, device)

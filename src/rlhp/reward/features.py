@@ -32,6 +32,10 @@ class FeatureEncoder:
         else:
             raise TypeError(f"unsupported action space for the reward model: {action_space}")
         self.dim = self.obs_dim + self.act_dim
+        # The shape of one step's features, and whether the model standardises them with
+        # statistics of its first training data.
+        self.shape: tuple[int, ...] = (self.dim,)
+        self.standardize = True
 
     def numpy(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """The same features as :meth:`__call__`, as a NumPy array (the per-step fast path)."""
@@ -55,3 +59,36 @@ class FeatureEncoder:
         else:
             a = torch.as_tensor(np.asarray(actions, dtype=np.float32)).reshape(*lead, self.act_dim)
         return torch.cat([o, a], dim=-1)
+
+
+def is_image_space(space: gym.Space) -> bool:
+    """Frames: a ``(channels, H, W)`` integer Box (Atari's stacked grayscale, MinAtar's grid)."""
+    return (
+        isinstance(space, gym.spaces.Box)
+        and space.shape is not None
+        and len(space.shape) == 3
+        and np.issubdtype(space.dtype, np.integer)
+    )
+
+
+class FrameEncoder:
+    """Frames ``(..., C, H, W)`` as float32 in [0, 1] (divided by the space's high, 255 for
+    Atari, 1 for MinAtar); the action is not an input. Paper A.2: on Atari "the reward predictor
+    ... takes as input the stacked frames" only (r̂ = f(o))."""
+
+    standardize = False
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+        if not is_image_space(observation_space):
+            raise TypeError(f"not a space of frames: {observation_space}")
+        assert isinstance(observation_space, gym.spaces.Box)
+        self.obs_shape = tuple(observation_space.shape)
+        self.shape = self.obs_shape
+        self.scale = float(np.max(observation_space.high)) or 1.0
+        self.dim = int(np.prod(self.obs_shape))
+
+    def numpy(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return np.asarray(obs, dtype=np.float32) / np.float32(self.scale)
+
+    def __call__(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(self.numpy(obs, actions))

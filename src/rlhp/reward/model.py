@@ -25,10 +25,16 @@ from rlhp.config import RewardFitConfig
 from rlhp.durable import atomic_write_bytes
 from rlhp.errors import RlhpError
 from rlhp.reward.data import PreferenceData
-from rlhp.reward.features import FeatureEncoder
+from rlhp.reward.features import FeatureEncoder, FrameEncoder
 from rlhp.reward.losses import AdaptiveL2, preference_loss
 from rlhp.reward.nets import EnsembleNetwork
 from rlhp.segments import Segment
+
+# Inputs larger than this many floats are evaluated in chunks (8 M floats: 32 MB). A CNN's
+# activations are several times its input (MinAtar's first layer: 7.7×), so this bounds a pass
+# over a pool of frames to a few hundred MB. MuJoCo's pools stay under it and are evaluated in
+# one pass (2,000 segments × steps × features: HalfCheetah 1.4 M, Ant 6.8 M).
+CHUNK_FLOATS = 8 * 2**20
 
 
 @dataclass
@@ -94,7 +100,75 @@ class RewardModel(ABC):
         return self.predict(obs, actions)
 
 
-class EnsembleRewardModel(RewardModel):
+class _EnsembleState(RewardModel):
+    """What an ensemble saves and loads: weights, optimiser, regulariser, normalisation, the
+    fit count and the generator (the persistence half of :class:`EnsembleRewardModel`)."""
+
+    cfg: RewardFitConfig
+    net: EnsembleNetwork
+    optimizer: torch.optim.Optimizer
+    l2: AdaptiveL2
+    rng: np.random.Generator
+    device: torch.device
+    in_mean: torch.Tensor
+    in_std: torch.Tensor
+    out_mean: torch.Tensor
+    out_std: torch.Tensor
+
+    def _changed(self) -> None:
+        """Weights or normalisation changed (subclasses drop what they derived from them)."""
+
+    @torch.no_grad()
+    def is_finite(self) -> bool:
+        tensors = [*self.net.parameters(), self.in_mean, self.in_std, self.out_mean, self.out_std]
+        return all(bool(torch.isfinite(t).all()) for t in tensors)
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "cfg": asdict(self.cfg),
+            "reward_std": self.reward_std,
+            "net": self.net.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "l2": self.l2.value,
+            "in_mean": self.in_mean,
+            "in_std": self.in_std,
+            "out_mean": self.out_mean,
+            "out_std": self.out_std,
+            "fits": self.fits,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.l2.value = state["l2"]
+        self.in_mean, self.in_std = state["in_mean"], state["in_std"]
+        self.out_mean, self.out_std = state["out_mean"], state["out_std"]
+        self.fits = state["fits"]
+        self.rng.bit_generator.state = state["rng"]
+        self._changed()
+
+    def save(self, path: str | Path) -> None:
+        """Write atomically and durably: a reader never sees a half-written file, and the file
+        and its directory entry are on disk before the store names the version."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        torch.save(self.state(), buf)
+        atomic_write_bytes(path, buf.getvalue())
+
+    def load(self, path: str | Path) -> None:
+        """Read a saved state. ``weights_only``: the file holds tensors and plain Python values
+        only (the config as a dict, the generator state as a dict of ints), so opening someone
+        else's run directory runs none of their code."""
+        try:
+            state = torch.load(path, weights_only=True, map_location=self.device)
+        except pickle.UnpicklingError as exc:
+            raise RlhpError(f"{path} is not a reward model rlhp can load safely: {exc}") from None
+        self.load_state(state)
+
+
+class EnsembleRewardModel(_EnsembleState):
     """An ensemble of reward networks with per-member normalisation (paper §2.2.3, A.1).
 
     Args:
@@ -104,37 +178,62 @@ class EnsembleRewardModel(RewardModel):
         reward_std: the standard deviation each member's output is normalised to (1 for
             MuJoCo, 0.05 for Atari in the paper).
         seed: seeds the bootstrap resamples and minibatch order.
+        device: where the network computes (``"cpu"`` or ``"cuda"``); r̂ comes back as NumPy.
+
+    Large inputs (frames) are evaluated in chunks of at most :data:`CHUNK_FLOATS` input floats
+    (member returns, normalisation, validation), so memory stays bounded whatever the number of
+    labels or segments; small ones (MuJoCo's) in one pass, as before.
     """
 
     def __init__(
         self,
         net: EnsembleNetwork,
-        encoder: FeatureEncoder,
+        encoder: FeatureEncoder | FrameEncoder,
         cfg: RewardFitConfig,
         reward_std: float = 1.0,
         seed: int = 0,
+        device: str = "cpu",
     ) -> None:
         self.cfg = cfg
+        self.device = torch.device(device)
         self.reward_std = reward_std
         self.encoder = encoder
-        self.net = net
+        self.net = net.to(self.device)
         self.k = cfg.ensemble_size
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
         self.l2 = AdaptiveL2(cfg.l2_init, (cfg.l2_band[0], cfg.l2_band[1]))
         self.rng = np.random.default_rng(seed)
-        d = encoder.dim
+        shape = encoder.shape
         # Input standardisation (from the data of the first fit on), output normalisation.
-        self.in_mean = torch.zeros(d)
-        self.in_std = torch.ones(d)
-        self.out_mean = torch.zeros(self.k)
-        self.out_std = torch.ones(self.k)
+        self.in_mean = torch.zeros(shape, device=self.device)
+        self.in_std = torch.ones(shape, device=self.device)
+        self.out_mean = torch.zeros(self.k, device=self.device)
+        self.out_std = torch.ones(self.k, device=self.device)
         self.fits = 0
         self._fast: Any = None
 
     # -- prediction ---------------------------------------------------------------------------
 
+    def _features(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        return self.encoder(obs, actions).to(self.device)
+
     def _raw(self, features: torch.Tensor) -> torch.Tensor:
         return self.net((features - self.in_mean) / self.in_std)
+
+    def _chunk(self, rows: int) -> int:
+        """Rows (steps) per pass: all of them when small, else :data:`CHUNK_FLOATS` floats."""
+        per_row = int(np.prod(self.encoder.shape))
+        return rows if rows * per_row <= CHUNK_FLOATS else max(1, CHUNK_FLOATS // per_row)
+
+    def _raw_steps(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        """Raw member outputs ``(k, B)`` for steps ``(B, ...)``, in chunks when large."""
+        n = len(obs)
+        step = self._chunk(n)
+        parts = [
+            self._raw(self._features(obs[i : i + step], actions[i : i + step]))
+            for i in range(0, n, step)
+        ]
+        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Normalised ensemble-mean r̂; runs on every env step, through the network's NumPy
@@ -152,9 +251,9 @@ class EnsembleRewardModel(RewardModel):
     def predict_torch(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """:meth:`predict` through the network's own forward pass (no fast path)."""
         self.net.eval()
-        raw = self._raw(self.encoder(obs, actions))  # (k, B)
+        raw = self._raw_steps(obs, actions)  # (k, B)
         norm = (raw - self.out_mean[:, None]) / self.out_std[:, None] * self.reward_std
-        return norm.mean(0).numpy().astype(np.float32)
+        return norm.mean(0).cpu().numpy().astype(np.float32)
 
     def _changed(self) -> None:
         """Weights or normalisation changed: the fast path's copy is stale."""
@@ -163,41 +262,52 @@ class EnsembleRewardModel(RewardModel):
     @torch.no_grad()
     def member_returns(self, segments: list[Segment]) -> np.ndarray:
         self.net.eval()
-        obs = np.stack([s.obs for s in segments])
-        act = np.stack([s.actions for s in segments])
-        n, length = obs.shape[:2]
-        raw = self._raw(self.encoder(obs, act).reshape(n * length, -1)).reshape(self.k, n, length)
-        norm = (raw - self.out_mean[:, None, None]) / self.out_std[:, None, None]
-        return (norm * self.reward_std).sum(-1).numpy()
+        length = len(segments[0])
+        step = max(1, self._chunk(len(segments) * length) // length)
+        out = []
+        for i in range(0, len(segments), step):
+            part = segments[i : i + step]
+            obs = np.stack([s.obs for s in part])
+            act = np.stack([s.actions for s in part])
+            n = len(part)
+            feats = self._features(obs, act).reshape(n * length, *self.encoder.shape)
+            raw = self._raw(feats).reshape(self.k, n, length)
+            norm = (raw - self.out_mean[:, None, None]) / self.out_std[:, None, None]
+            out.append((norm * self.reward_std).sum(-1).cpu().numpy())
+        return out[0] if len(out) == 1 else np.concatenate(out, axis=1)
 
     # -- fitting ------------------------------------------------------------------------------
 
     def _returns(self, obs: np.ndarray, act: np.ndarray, per_member: bool) -> torch.Tensor:
         """Raw segment returns ``(k, B)``; ``obs (k, B, L, ...)`` per member or ``(B, L, ...)``."""
-        feats = (self.encoder(obs, act) - self.in_mean) / self.in_std
+        feats = (self._features(obs, act) - self.in_mean) / self.in_std
+        shape = self.encoder.shape
         if not per_member:
             b, length = feats.shape[:2]
-            return self.net(feats.reshape(b * length, -1)).reshape(self.k, b, length).sum(-1)
+            return self.net(feats.reshape(b * length, *shape)).reshape(self.k, b, length).sum(-1)
         k, b, length = feats.shape[:3]
-        return self.net(feats.reshape(k, b * length, -1)).reshape(k, b, length).sum(-1)
+        return self.net(feats.reshape(k, b * length, *shape)).reshape(k, b, length).sum(-1)
 
     def _loss(self, data: PreferenceData, idx: np.ndarray, per_member: bool) -> torch.Tensor:
         """Loss on pairs ``idx``: ``(k, B)`` (one batch per member) or ``(B,)`` (shared)."""
-        rl = self._returns(data.obs_left[idx], data.act_left[idx], per_member)
-        rr = self._returns(data.obs_right[idx], data.act_right[idx], per_member)
+        rl = self._returns(*data.side(idx, right=False), per_member)
+        rr = self._returns(*data.side(idx, right=True), per_member)
         if self.cfg.loss == "target":
             # Ablation "target" (paper §3.3): regress the segment return onto the true one.
-            tl = torch.as_tensor(data.true_left[idx])
-            tr = torch.as_tensor(data.true_right[idx])
+            tl = torch.as_tensor(data.true_left[idx], device=self.device)
+            tr = torch.as_tensor(data.true_right[idx], device=self.device)
             return 0.5 * (F.mse_loss(rl, tl.expand_as(rl)) + F.mse_loss(rr, tr.expand_as(rr)))
-        mu = torch.as_tensor(data.mu_left[idx])
+        mu = torch.as_tensor(data.mu_left[idx], device=self.device)
         return preference_loss(rl, rr, mu.expand_as(rl), self.cfg.random_answer_prob)
 
     def _set_input_stats(self, data: PreferenceData) -> None:
+        if not self.encoder.standardize:  # frames: scaled to [0, 1] by the encoder only
+            return
+        every = np.arange(len(data))
         feats = torch.cat(
             [
-                self.encoder(data.obs_left, data.act_left).reshape(-1, self.encoder.dim),
-                self.encoder(data.obs_right, data.act_right).reshape(-1, self.encoder.dim),
+                self._features(*data.side(every, right=False)).reshape(-1, self.encoder.dim),
+                self._features(*data.side(every, right=True)).reshape(-1, self.encoder.dim),
             ]
         )
         self.in_mean = feats.mean(0)
@@ -256,7 +366,18 @@ class EnsembleRewardModel(RewardModel):
         if len(idx) == 0:
             return float("nan")
         self.net.eval()
-        return float(self._loss(data, idx, per_member=False))
+        step = self._pairs_per_pass(data, len(idx))
+        if step >= len(idx):
+            return float(self._loss(data, idx, per_member=False))
+        total = sum(
+            float(self._loss(data, idx[i : i + step], per_member=False)) * len(idx[i : i + step])
+            for i in range(0, len(idx), step)
+        )
+        return total / len(idx)
+
+    def _pairs_per_pass(self, data: PreferenceData, n: int) -> int:
+        per_pair = data.bytes_per_target // 4
+        return n if n * per_pair <= CHUNK_FLOATS else max(1, CHUNK_FLOATS // per_pair)
 
     @torch.no_grad()
     def accuracy(self, data: PreferenceData, idx: np.ndarray | None = None) -> float:
@@ -265,67 +386,21 @@ class EnsembleRewardModel(RewardModel):
         if len(idx) == 0:
             return float("nan")
         self.net.eval()
-        rl = self._returns(data.obs_left[idx], data.act_left[idx], False)
-        rr = self._returns(data.obs_right[idx], data.act_right[idx], False)
+        step = self._pairs_per_pass(data, len(idx))
         scale = (self.reward_std / self.out_std)[:, None]
-        diff = ((rl - rr) * scale).mean(0).numpy()
+        diffs = []
+        for i in range(0, len(idx), step):
+            part = idx[i : i + step]
+            rl = self._returns(*data.side(part, right=False), False)
+            rr = self._returns(*data.side(part, right=True), False)
+            diffs.append(((rl - rr) * scale).mean(0).cpu().numpy())
+        diff = np.concatenate(diffs)
         return float(np.mean((diff > 0) == (data.mu_left[idx] > 0.5)))
 
     @torch.no_grad()
     def update_normalization(self, obs: np.ndarray, actions: np.ndarray) -> None:
         self.net.eval()
-        raw = self._raw(self.encoder(obs, actions))  # (k, B)
+        raw = self._raw_steps(obs, actions)  # (k, B)
         self.out_mean = raw.mean(1)
         self.out_std = raw.std(1).clamp_min(1e-6)
         self._changed()
-
-    # -- persistence --------------------------------------------------------------------------
-
-    @torch.no_grad()
-    def is_finite(self) -> bool:
-        tensors = [*self.net.parameters(), self.in_mean, self.in_std, self.out_mean, self.out_std]
-        return all(bool(torch.isfinite(t).all()) for t in tensors)
-
-    def state(self) -> dict[str, Any]:
-        return {
-            "cfg": asdict(self.cfg),
-            "reward_std": self.reward_std,
-            "net": self.net.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "l2": self.l2.value,
-            "in_mean": self.in_mean,
-            "in_std": self.in_std,
-            "out_mean": self.out_mean,
-            "out_std": self.out_std,
-            "fits": self.fits,
-            "rng": self.rng.bit_generator.state,
-        }
-
-    def load_state(self, state: dict[str, Any]) -> None:
-        self.net.load_state_dict(state["net"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.l2.value = state["l2"]
-        self.in_mean, self.in_std = state["in_mean"], state["in_std"]
-        self.out_mean, self.out_std = state["out_mean"], state["out_std"]
-        self.fits = state["fits"]
-        self.rng.bit_generator.state = state["rng"]
-        self._changed()
-
-    def save(self, path: str | Path) -> None:
-        """Write atomically and durably: a reader never sees a half-written file, and the file
-        and its directory entry are on disk before the store names the version."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        torch.save(self.state(), buf)
-        atomic_write_bytes(path, buf.getvalue())
-
-    def load(self, path: str | Path) -> None:
-        """Read a saved state. ``weights_only``: the file holds tensors and plain Python values
-        only (the config as a dict, the generator state as a dict of ints), so opening someone
-        else's run directory runs none of their code."""
-        try:
-            state = torch.load(path, weights_only=True)
-        except pickle.UnpicklingError as exc:
-            raise RlhpError(f"{path} is not a reward model rlhp can load safely: {exc}") from None
-        self.load_state(state)

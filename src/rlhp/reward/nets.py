@@ -1,9 +1,9 @@
 """Reward networks: an ensemble of ``k`` members evaluated in one batched pass.
 
 An ensemble network maps features ``(k, B, d)`` (one batch per member) or ``(B, d)`` (shared by
-all members) to raw rewards ``(k, B)``. :class:`EnsembleMLP` is the paper's MuJoCo network
-(A.1: 2×64, leaky ReLU α = 0.01); a CNN for pixels (A.2) is another implementation of the same
-contract.
+all members) to raw rewards ``(k, B)``; features are one step's, flat ``(d,)`` or frames
+``(C, H, W)``. :class:`EnsembleMLP` is the paper's MuJoCo network (A.1: 2×64, leaky ReLU
+α = 0.01), :class:`EnsembleCNN` its Atari network (A.2).
 """
 
 from __future__ import annotations
@@ -136,3 +136,112 @@ class FusedMLP:
             if i < last:
                 x = np.maximum(x, slope * x) if 0 <= slope <= 1 else np.where(x > 0, x, slope * x)
         return x[:, 0].astype(np.float32)
+
+
+# Paper A.2: "4 convolutional layers of size 7x7, 5x5, 3x3, and 3x3 with strides 3, 2, 1, 1,
+# each having 16 filters, with leaky ReLU nonlinearities (α = 0.01). This is followed by a fully
+# connected layer of size 64 and then a scalar output. All convolutional layers use batch norm
+# and dropout with α = 0.5".
+PAPER_CONVS: tuple[tuple[int, int], ...] = ((7, 3), (5, 2), (3, 1), (3, 1))
+# MinAtar's 10×10 frames are too small for four convolutions: one 3×3, stride 1 (MinAtar's own
+# baselines use the same single layer).
+SMALL_CONVS: tuple[tuple[int, int], ...] = ((3, 1),)
+CNN_FILTERS = 16
+CNN_HIDDEN = 64
+CNN_DROPOUT = 0.5
+
+
+def convs_for(height: int, width: int) -> tuple[tuple[int, int], ...]:
+    """The paper's convolutions where frames are large enough (Atari's 84×84), else one."""
+    size = min(height, width)
+    for kernel, stride in PAPER_CONVS:
+        if size < kernel:
+            return SMALL_CONVS
+        size = (size - kernel) // stride + 1
+    return PAPER_CONVS
+
+
+class _MemberCNN(nn.Module):
+    """One member: convolutions (batch norm, leaky ReLU, dropout), a hidden layer, r̂."""
+
+    def __init__(
+        self,
+        frame_shape: tuple[int, int, int],
+        convs: tuple[tuple[int, int], ...],
+        filters: int,
+        hidden: int,
+        slope: float,
+        dropout: float,
+    ) -> None:
+        super().__init__()
+        self.slope = slope
+        self.dropout = dropout
+        c, h, w = frame_shape
+        self.convs = nn.ModuleList()
+        self.norms = nn.ModuleList()
+        for kernel, stride in convs:
+            self.convs.append(nn.Conv2d(c, filters, kernel, stride))
+            self.norms.append(nn.BatchNorm2d(filters))
+            c, h, w = filters, (h - kernel) // stride + 1, (w - kernel) // stride + 1
+        self.flat = c * h * w
+        self.hidden = nn.Linear(self.flat, hidden)
+        self.out = nn.Linear(hidden, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for conv, norm in zip(self.convs, self.norms, strict=True):
+            x = F.leaky_relu(norm(conv(x)), self.slope)
+            if self.dropout > 0:
+                x = F.dropout2d(x, self.dropout, self.training)
+        x = F.leaky_relu(self.hidden(x.flatten(1)), self.slope)
+        return self.out(x).squeeze(-1)
+
+
+class EnsembleCNN(EnsembleNetwork):
+    """``k`` CNNs over frames (paper A.2), evaluated member by member.
+
+    Input: frames ``(B, C, H, W)`` (shared by all members) or ``(k, B, C, H, W)``; output raw
+    rewards ``(k, B)``. Batch norm and dropout follow each convolution (paper A.2). Dropout drops
+    whole feature maps (channel dropout, the usual form after a convolution): element-wise
+    dropout draws a random number per activation, which on a CPU cost four times the
+    convolutions themselves (measured on MinAtar's frames). The members are separate modules:
+    one grouped convolution for the whole ensemble was 2–3× slower on the CPU (measured: the
+    first Atari layer alone 19 ms for 16 frames, against 8 ms for all four layers of all three
+    members one by one).
+    """
+
+    def __init__(
+        self,
+        k: int,
+        frame_shape: tuple[int, int, int],
+        convs: tuple[tuple[int, int], ...] | None = None,
+        filters: int = CNN_FILTERS,
+        hidden: int = CNN_HIDDEN,
+        slope: float = 0.01,
+        dropout: float = CNN_DROPOUT,
+    ) -> None:
+        super().__init__()
+        self.k = k
+        self.frame_shape = frame_shape
+        self.convs_spec = convs if convs is not None else convs_for(*frame_shape[1:])
+        self.members = nn.ModuleList(
+            _MemberCNN(frame_shape, self.convs_spec, filters, hidden, slope, dropout)
+            for _ in range(k)
+        )
+        self.dropout = dropout
+        self.flat = self.members[0].flat
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x (B, C, H, W)`` or ``(k, B, C, H, W)`` → ``(k, B)``."""
+        if x.dim() == 4:
+            return torch.stack([m(x) for m in self.members])
+        assert x.shape[0] == self.k, f"expected {self.k} members, got input {tuple(x.shape)}"
+        return torch.stack([m(x[j]) for j, m in enumerate(self.members)])
+
+    def l2(self) -> torch.Tensor:
+        total = torch.zeros(())
+        for member in self.members:
+            assert isinstance(member, _MemberCNN)
+            layers: list[nn.Module] = [*member.convs, member.hidden, member.out]
+            for layer in layers:
+                total = total + (layer.weight**2).sum()  # type: ignore[operator]
+        return total

@@ -3,23 +3,43 @@
 from __future__ import annotations
 
 import sqlite3
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from rlhp.errors import RlhpError
 from rlhp.feedback import Judgement
+from rlhp.segments import frames_view, stacked_frames
 
 
 def _pack(array: np.ndarray | None) -> bytes | None:
-    """``dtype;shape;`` then the raw bytes: a tenth of the cost of ``np.save`` to read back."""
+    """``dtype;shape;`` then the raw bytes: a tenth of the cost of ``np.save`` to read back.
+
+    Integer and boolean arrays (frames) are stored compressed, ``z;dtype;shape;stack;`` then
+    zlib's bytes, and frame-stacked observations as their distinct frames only
+    (:func:`rlhp.segments.stacked_frames`; ``stack`` is the number stacked, 0 for none). Floats
+    stay raw (MuJoCo's observations gain little from compression and are read back often).
+    """
     if array is None:
         return None
-    array = np.ascontiguousarray(array)
     if array.dtype.hasobject:
         raise TypeError("object arrays cannot be stored")
     shape = ",".join(str(d) for d in array.shape)
+    if array.dtype.kind in "uib" and array.size >= _COMPRESS_MIN_SIZE:
+        frames = stacked_frames(array)
+        stack = 0 if frames is None else array.shape[1]
+        body = np.ascontiguousarray(array if frames is None else frames).tobytes()
+        head = f"z;{array.dtype.str};{shape};{stack};".encode()
+        return head + zlib.compress(body, _ZLIB_LEVEL)
+    array = np.ascontiguousarray(array)
     return f"{array.dtype.str};{shape};".encode() + array.tobytes()
+
+
+# Compress integer arrays of at least this many elements (a segment's frames; not its actions).
+_COMPRESS_MIN_SIZE = 1024
+# zlib level 1: most of the gain on frames (mostly flat colours) at a fraction of the time.
+_ZLIB_LEVEL = 1
 
 
 def _unpack(blob: bytes | None) -> np.ndarray | None:
@@ -27,6 +47,16 @@ def _unpack(blob: bytes | None) -> np.ndarray | None:
 
 
 def _array(blob: bytes) -> np.ndarray:
+    if blob.startswith(b"z;"):
+        _, dtype_s, dims_s, stack_s, body = blob.split(b";", 4)
+        dtype = np.dtype(dtype_s.decode())
+        shape = tuple(int(d) for d in dims_s.decode().split(",")) if dims_s else ()
+        stack = int(stack_s)
+        data = np.frombuffer(zlib.decompress(body), dtype=dtype)
+        if stack:
+            frames = data.reshape(shape[0] + stack - 1, *shape[2:])
+            return frames_view(frames, stack)
+        return data.reshape(shape).copy()
     first = blob.index(b";")
     second = blob.index(b";", first + 1)
     dtype = np.dtype(blob[:first].decode())

@@ -147,19 +147,43 @@ def sprite_sheet(frames: list[np.ndarray]) -> tuple[Image.Image, int]:
 
 
 def pixel_frames(obs: np.ndarray) -> list[np.ndarray] | None:
-    """Frames from image observations ``(L, H, W[, C])`` of uint8, else ``None``.
+    """Frames from image observations of uint8, else ``None``; small frames are enlarged.
 
-    Frame-stacked observations (C not 3) show their last channel, the newest frame.
+    * ``(L, H, W)`` grayscale and ``(L, H, W, 3)`` colour are shown as they are;
+    * ``(L, S, H, W)`` channel-first stacks (Atari's 4 stacked grayscale frames) show the newest
+      frame, ``[:, -1]``;
+    * ``(L, C, H, W)`` grids of 0/1 (MinAtar: one channel per kind of object) show each kind in
+      its own colour (:func:`rlhp.pixels.frame_rgb`).
+
+    Frames are enlarged by whole pixels (nearest neighbour) to at least :data:`MIN_PIXEL_SIZE`,
+    so an 84×84 Atari frame or a 10×10 MinAtar grid is big enough to judge.
     """
-    if obs.dtype != np.uint8 or obs.ndim not in (3, 4) or min(obs.shape[1:3]) < 8:
+    if obs.dtype != np.uint8 or obs.ndim not in (3, 4):
         return None
-    if obs.ndim == 3:
-        gray = obs
-    elif obs.shape[-1] == 3:
-        return [np.asarray(o) for o in obs]
+    if obs.ndim == 4 and obs.shape[1] < min(obs.shape[2:]) and obs.shape[-1] != 3:
+        if int(obs.max(initial=0)) <= 1:
+            from rlhp.pixels import frame_rgb
+
+            frames = [frame_rgb(o) for o in obs]
+        else:
+            frames = [np.repeat(o[-1][..., None], 3, axis=-1) for o in obs]
+    elif obs.ndim == 4 and obs.shape[-1] == 3:
+        frames = [np.asarray(o) for o in obs]
+    elif obs.ndim == 3:
+        frames = [np.repeat(g[..., None], 3, axis=-1) for g in obs]
     else:
-        gray = obs[..., -1]
-    return [np.repeat(g[..., None], 3, axis=-1) for g in gray]
+        return None
+    h, w = frames[0].shape[:2]
+    if min(h, w) < 8 and obs.ndim == 3:
+        return None
+    scale = max(1, math.ceil(MIN_PIXEL_SIZE / min(h, w)))
+    if scale > 1:
+        frames = [np.repeat(np.repeat(f, scale, axis=0), scale, axis=1) for f in frames]
+    return frames
+
+
+# Pixel clips are enlarged to at least this many screen pixels on their short side.
+MIN_PIXEL_SIZE = 200
 
 
 _PLOT_COLOURS = [
