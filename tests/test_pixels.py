@@ -393,21 +393,31 @@ def test_cuda_without_a_gpu_is_refused_before_the_run_directory(tmp_path, capsys
     assert resolve_device(cfg.device, plan_run(cfg).preset) == "cpu", "auto: the CPU here"
 
 
-def test_the_true_reward_baseline_is_what_the_teacher_judges() -> None:
-    # --reward true on endless play: the agent's reward carries the end-of-game penalty (else a
-    # lost game costs it nothing), while evaluation counts the game's own score.
+def test_the_true_reward_baseline_sees_each_game_as_an_episode() -> None:
+    # --reward true on endless play: RL as usual, a game over ends the agent's episode (with the
+    # game's last frame), and the reward is the game's score; r̂'s agent never sees the end.
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from rlhp.reward_wrapper import LearnedRewardVecEnv
 
-    venv = LearnedRewardVecEnv(DummyVecEnv([PRESETS[MINATAR].make_env]), None, 25)
-    venv.seed(0)
-    venv.reset()
-    seen = []
-    for _ in range(2000):
-        _, rewards, _, infos = venv.step(np.zeros(1, dtype=int))
-        seen.append((float(rewards[0]), infos[0]))
-    venv.close()
-    over = [(r, i) for r, i in seen if i.get("game_over")]
-    assert over and all(r == i["true_reward"] - 10.0 for r, i in over)
-    assert all(r == i["true_reward"] for r, i in seen if not i.get("game_over"))
+    def run(reward_fn):
+        venv = LearnedRewardVecEnv(DummyVecEnv([PRESETS[MINATAR].make_env]), reward_fn, 25)
+        venv.seed(0)
+        venv.reset()
+        seen = []
+        for _ in range(1990):  # inside the preset's 2,000-step horizon
+            obs, rewards, dones, infos = venv.step(np.zeros(1, dtype=int))
+            seen.append((obs[0], float(rewards[0]), bool(dones[0]), infos[0]))
+        venv.close()
+        return seen
+
+    baseline = run(None)
+    over = [s for s in baseline if s[3].get("game_over")]
+    assert over and all(done for _, _, done, _ in over)
+    assert not any(done for _, _, done, info in baseline if not info.get("game_over"))
+    for obs, reward, _, info in over:
+        assert reward == info["true_reward"] and info["TimeLimit.truncated"] is False
+        assert info["terminal_observation"].shape == obs.shape
+        assert not np.array_equal(info["terminal_observation"], obs), "the next game's start"
+    learned = run(lambda obs, act: np.zeros(len(obs), dtype=np.float32))
+    assert not any(done for _, _, done, _ in learned), "r̂'s agent plays on, endlessly"

@@ -67,9 +67,11 @@ class ContinuousPlay(gym.Wrapper):
     """One endless episode: a game over resets the game underneath; the agent never sees it.
 
     ``info["game_over"]`` marks the step after which a new game began (evaluation stops counting
-    there: a score is one game's). ``info["label_reward"]`` is the reward plus ``end_penalty`` on
-    a lost game (terminated, not truncated by the emulator's frame cap): what synthetic teachers
-    judge, while ``info["true_reward"]`` stays the game's own score.
+    there: a score is one game's), and ``info["final_obs"]`` holds the lost game's last frame.
+    ``info["label_reward"]`` is the reward plus ``end_penalty`` on a lost game (terminated, not
+    truncated by the emulator's frame cap): what synthetic teachers judge, while
+    ``info["true_reward"]`` stays the game's own score. (The true-reward baseline sees each game
+    as an episode again: :class:`rlhp.reward_wrapper.LearnedRewardVecEnv`.)
     """
 
     def __init__(self, env: gym.Env, end_penalty: float = 0.0) -> None:
@@ -82,6 +84,8 @@ class ContinuousPlay(gym.Wrapper):
         info["label_reward"] = float(reward) + (self.end_penalty if terminated else 0.0)
         if terminated or truncated:
             info["game_over"] = True
+            info["final_obs"] = obs
+            info["game_terminated"] = bool(terminated)
             obs, _ = self.env.reset()
         return obs, float(reward), False, False, info
 

@@ -27,11 +27,13 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         venv: environments whose ``info["true_reward"]`` holds the task's reward (and
             ``info["label_reward"]``, where present, what synthetic teachers judge instead:
             Atari's score with a penalty for a lost game, paper A.2).
-        reward_fn: batched r̂ for ``(n_envs, ...)`` observations and actions; ``None`` gives the
-            true reward (the ``--reward true`` baseline): ``info["label_reward"]`` where the env
-            sets it, the reward the synthetic teacher judges, so that the baseline and the
-            teacher want the same thing (Atari's endless play: without the end-of-game penalty
-            a true-reward agent has no reason to stay alive, a new game is as good as the old). It can be swapped at any time with
+        reward_fn: batched r̂ for ``(n_envs, ...)`` observations and actions; ``None`` keeps the
+            true reward (the ``--reward true`` baseline). The baseline is RL as it is usually
+            done: where the env plays on after a game over (:class:`rlhp.pixels.ContinuousPlay`,
+            whose endless play hides the end from r̂'s agent), each game is an episode again
+            (``done``, with the game's last frame as ``terminal_observation``). Measured on
+            MinAtar: on endless play a true-reward agent has no reason to stay alive (a new
+            game pays as well as the old one) and learned little. It can be swapped at any time with
             :meth:`set_reward_fn` (a new reward-model version).
         segment_steps: segment length; ``on_segments`` receives each batch of finished segments.
 
@@ -80,8 +82,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             if done:
                 self.on_segments(done)
         if self.reward_fn is None:
-            if "label_reward" in infos[0]:
-                rewards = true
+            dones = self._game_ends(dones, infos)
         else:
             # One batched forward pass for the whole VecEnv step.
             rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
@@ -95,3 +96,16 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self._obs = obs
         self.env_steps += self.num_envs
         return obs, rewards, dones, infos
+
+    @staticmethod
+    def _game_ends(dones: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
+        """A game over of endless play as the episode end it is for RL on the true reward."""
+        over = np.array([bool(info.get("game_over")) for info in infos])
+        if not over.any():
+            return dones
+        for i in np.flatnonzero(over & ~dones):
+            info = infos[i]
+            info["terminal_observation"] = info["final_obs"]
+            # Lost: the value after it is 0. Cut by the emulator's frame cap: bootstrapped.
+            info["TimeLimit.truncated"] = not info.get("game_terminated", True)
+        return dones | over

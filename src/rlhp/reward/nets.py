@@ -238,10 +238,9 @@ class EnsembleCNN(EnsembleNetwork):
         return torch.stack([m(x[j]) for j, m in enumerate(self.members)])
 
     def l2(self) -> torch.Tensor:
-        total = torch.zeros(())
+        weights: list[torch.Tensor] = []
         for member in self.members:
             assert isinstance(member, _MemberCNN)
             layers: list[nn.Module] = [*member.convs, member.hidden, member.out]
-            for layer in layers:
-                total = total + (layer.weight**2).sum()  # type: ignore[operator]
-        return total
+            weights += [layer.weight for layer in layers]  # type: ignore[misc]
+        return torch.stack([(w**2).sum() for w in weights]).sum()  # on the weights' device
