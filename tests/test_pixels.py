@@ -421,3 +421,17 @@ def test_the_true_reward_baseline_sees_each_game_as_an_episode() -> None:
         assert not np.array_equal(info["terminal_observation"], obs), "the next game's start"
     learned = run(lambda obs, act: np.zeros(len(obs), dtype=np.float32))
     assert not any(done for _, _, done, _ in learned), "r̂'s agent plays on, endlessly"
+
+
+def test_end_penalty_is_an_option_of_the_games_only(tmp_path, capsys) -> None:
+    from rlhp.cli import main
+    from rlhp.training import run_preset
+
+    cfg = TrainConfig.for_env(MINATAR, end_penalty=-1.0)
+    wrap = run_preset(cfg).wrap
+    assert wrap is not None and wrap.keywords["end_penalty"] == -1.0  # type: ignore[attr-defined]
+    assert PRESETS[MINATAR].wrap.keywords["end_penalty"] == -10.0  # type: ignore[union-attr]
+    run_dir = tmp_path / "run"
+    args = ["train", "--env", "Pendulum-v1", "--end-penalty", "-1", "--run-dir", str(run_dir)]
+    assert main(args) == 2
+    assert "no game end to penalise" in capsys.readouterr().err and not run_dir.exists()

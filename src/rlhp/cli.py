@@ -65,6 +65,12 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         help="labels from the random policy before RL (default: 25%% of --labels)",
     )
     p.add_argument(
+        "--end-penalty",
+        type=float,
+        default=None,
+        help="Atari, MinAtar: a lost game's cost to synthetic teachers (default: -10, Pong 0)",
+    )
+    p.add_argument(
         "--pretrain-epochs",
         type=_integer,
         default=None,
@@ -135,6 +141,7 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         device=args.device,
         initial_labels=args.initial_labels,
         label_window=args.label_window,
+        end_penalty=args.end_penalty,
         teacher=args.teacher,
         selection=args.selection,
         reward=args.reward,

@@ -84,6 +84,9 @@ class TrainConfig:
     # Where the policy and the reward model compute: auto (CUDA for pixel tasks when there is
     # a GPU, else the CPU), cpu or cuda.
     device: str = "auto"
+    # Atari and MinAtar: what a lost game costs in what synthetic teachers judge (the paper
+    # gives no size; the presets use -10, and 0 in Pong); None keeps the preset's.
+    end_penalty: float | None = None
     label_rate_c: float | None = None
     # Paper §2.2.4: draw many more candidate pairs than queries and keep the most disputed.
     candidate_factor: int = 10

@@ -10,6 +10,7 @@ for, and the policy evaluated on the true reward. The run directory's layout is
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -71,6 +72,12 @@ def run_preset(cfg: TrainConfig) -> EnvPreset:
         overrides["segment_steps"] = cfg.segment_steps
     if cfg.label_rate_c is not None:
         overrides["label_rate_c"] = cfg.label_rate_c
+    if cfg.end_penalty is not None:
+        wrap = preset.wrap
+        if not isinstance(wrap, functools.partial) or "end_penalty" not in wrap.keywords:
+            raise RlhpError(f"--end-penalty: {cfg.env_id} has no game end to penalise")
+        keywords = {**wrap.keywords, "end_penalty": float(cfg.end_penalty)}
+        overrides["wrap"] = functools.partial(wrap.func, *wrap.args, **keywords)
     return preset.with_overrides(**overrides) if overrides else preset
 
 
