@@ -463,7 +463,7 @@ _ATARI_INSTRUCTIONS = {
     "BeamRider": "Select the clip in which the ship destroys more enemies and is not hit.",
     "Breakout": "Select the clip in which the paddle hits the ball and more bricks are broken; missing the ball is bad.",
     "Enduro": "Select the clip in which the car passes more cars and does not crash or slow down.",
-    "Pong": "Select the clip in which the green paddle (right) returns the ball and scores more points.",
+    "Pong": "Select the clip in which the right-hand paddle (the agent's) returns the ball and scores more points.",
     "Qbert": "Select the clip in which Q*bert changes the colour of more cubes and does not fall off or get caught.",
     "Seaquest": "Select the clip in which the submarine shoots more enemies, rescues divers and surfaces before its air runs out.",
     "SpaceInvaders": "Select the clip in which the cannon shoots more invaders and is not hit.",
@@ -522,7 +522,7 @@ _MINATAR_PPO = {
     },
 }
 _MINATAR_INSTRUCTIONS = {
-    "Asterix": "Select the clip in which the player (yellow) collects more treasure and avoids the enemies.",
+    "Asterix": "Select the clip in which the player collects more treasure and avoids the enemies.",
     "Breakout": "Select the clip in which the paddle keeps the ball in play and more bricks are broken.",
     "Freeway": "Select the clip in which the chicken crosses the road more often without being hit.",
     "Seaquest": "Select the clip in which the submarine shoots more enemies, rescues divers and surfaces in time.",
