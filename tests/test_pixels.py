@@ -294,7 +294,7 @@ def test_pixel_clips_are_enlarged_game_frames(env_id: str, tmp_path: Path) -> No
 
 
 def test_the_page_serves_a_pixel_clip(tmp_path: Path) -> None:
-    from test_web_api import TOKEN, Client, make_run, start_server
+    from test_web_api import Client, make_run, start_server
 
     make_run(tmp_path, n_segments=3, n_queries=2, steps=25, env_id=MINATAR)
     server = start_server(tmp_path, clip_size=256)
@@ -305,7 +305,6 @@ def test_the_page_serves_a_pixel_clip(tmp_path: Path) -> None:
         assert query["left"]["width"] >= 200 and query["left"]["frames"] == 25
         status, headers, body = client.get(query["left"]["url"])
         assert status == 200 and headers["Content-Type"] == "image/jpeg" and len(body) > 1000
-        assert TOKEN
     finally:
         server.stop()
 

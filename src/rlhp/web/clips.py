@@ -160,22 +160,21 @@ def pixel_frames(obs: np.ndarray) -> list[np.ndarray] | None:
     """
     if obs.dtype != np.uint8 or obs.ndim not in (3, 4):
         return None
-    if obs.ndim == 4 and obs.shape[1] < min(obs.shape[2:]) and obs.shape[-1] != 3:
-        if int(obs.max(initial=0)) <= 1:
-            from rlhp.pixels import frame_rgb
-
-            frames = [frame_rgb(o) for o in obs]
-        else:
-            frames = [np.repeat(o[-1][..., None], 3, axis=-1) for o in obs]
-    elif obs.ndim == 4 and obs.shape[-1] == 3:
+    if obs.ndim == 3 or (obs.shape[-1] != 3 and obs.shape[1] >= min(obs.shape[2:])):
+        # Grayscale, or a channel-last stack shown by its newest frame (as before).
+        if min(obs.shape[1:3]) < 8:
+            return None
+        gray = obs if obs.ndim == 3 else obs[..., -1]
+        frames = [np.repeat(g[..., None], 3, axis=-1) for g in gray]
+    elif obs.shape[-1] == 3:
         frames = [np.asarray(o) for o in obs]
-    elif obs.ndim == 3:
-        frames = [np.repeat(g[..., None], 3, axis=-1) for g in obs]
-    else:
-        return None
+    elif int(obs.max(initial=0)) <= 1:  # channel-first 0/1 grids (MinAtar)
+        from rlhp.pixels import frame_rgb
+
+        frames = [frame_rgb(o) for o in obs]
+    else:  # a channel-first stack (Atari): the newest frame
+        frames = [np.repeat(o[-1][..., None], 3, axis=-1) for o in obs]
     h, w = frames[0].shape[:2]
-    if min(h, w) < 8 and obs.ndim == 3:
-        return None
     scale = max(1, math.ceil(MIN_PIXEL_SIZE / min(h, w)))
     if scale > 1:
         frames = [np.repeat(np.repeat(f, scale, axis=0), scale, axis=1) for f in frames]
