@@ -355,14 +355,69 @@ def test_expired_lease_returns_the_query_to_the_pool(run_dir: Path) -> None:
     try:
         qid = client.next("ann")[1]["query_id"]
         time.sleep(0.7)
+        assert client.next("bob")[1]["query_id"] == qid  # back in the pool, bob has it now
         before = _store_snapshot(server)
         status, reply = client.label(qid, "left", "ann")
-        assert status == 409 and "expired" in reply["error"]
+        assert status == 409 and "another labeller" in reply["error"]
         assert _store_snapshot(server) == before
-        assert client.next("bob")[1]["query_id"] == qid
         assert client.label(qid, "left", "bob")[0] == 200
     finally:
         server.stop()
+
+
+def test_a_late_answer_nobody_else_took_is_kept(run_dir: Path) -> None:
+    """Issue 12: the lease ran out while a person was still deciding, and nobody else has the
+    query: the answer is a person's work and is stored (before, 409 and thrown away)."""
+    server = start_server(run_dir, lease_seconds=0.5)
+    client = Client(server)
+    try:
+        qid = client.next("ann")[1]["query_id"]
+        time.sleep(0.7)
+        status, reply = client.label(qid, "right", "ann")
+        assert status == 200 and reply["query_id"] == qid
+        with store_of(server) as store:
+            (label,) = store.labels()
+        assert (label.query_id, label.labeller) == (qid, "ann")
+        assert client.label(qid + 1, "left", "ann")[0] == 409, "never leased: still refused"
+    finally:
+        server.stop()
+
+
+def test_the_lease_starts_when_the_clips_are_ready(run_dir: Path) -> None:
+    """Issue 12: rendering a pair can take longer than the lease; the lease is counted from when
+    the page gets the clips (before, from before they were rendered)."""
+    server = start_server(run_dir, lease_seconds=5.0)
+    slow_render = server.query_clips
+
+    def render_slowly(query):
+        clips = slow_render(query)
+        time.sleep(1.5)
+        return clips
+
+    server.query_clips = render_slowly
+    client = Client(server)
+    try:
+        before = time.time()
+        qid = client.next("ann")[1]["query_id"]
+        with store_of(server) as store:
+            (expires,) = [
+                r["expires"]
+                for r in store._read("SELECT expires FROM leases WHERE query_id=?", (qid,))
+            ]
+        assert expires >= before + 1.5 + 5.0 - 0.1
+    finally:
+        server.stop()
+
+
+def test_status_answers_when_the_held_out_accuracy_is_nan(client: Client) -> None:
+    """Issue 12: a reward model whose held-out accuracy is NaN (few labels, all "equal") made
+    /api/status answer 500, so the page never showed its instructions."""
+    with store_of(client.server) as store:
+        store.add_model_version("model-1.pt", 3, {"val_accuracy": float("nan")})
+    status, _, body = client.get("/api/status")
+    assert status == 200
+    data = json.loads(body)
+    assert data["reward_model"]["val_accuracy"] is None and data["instructions"]
 
 
 def test_k_answers_per_query(tmp_path: Path) -> None:

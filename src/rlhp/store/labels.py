@@ -35,7 +35,9 @@ class LabelTable(QueryTable):
                 query shows.
             AlreadyAnswered: the query has all the answers it wants, or this labeller answered
                 it differently.
-            NotLeased: with ``require_lease``, the labeller's lease is missing or expired.
+            NotLeased: with ``require_lease``, the labeller never held a lease on the query, or
+                it expired and others now hold the answers it still wants. (A late answer to a
+                query nobody else took meanwhile is kept: it is a person's work.)
         """
         if not isinstance(judgement, Judgement):
             raise TypeError(
@@ -76,8 +78,22 @@ class LabelTable(QueryTable):
                     "SELECT expires FROM leases WHERE query_id=? AND labeller=?",
                     (int(query_id), labeller),
                 ).fetchone()
-                if lease is None or lease["expires"] <= now:
-                    raise NotLeased(f"query {query_id} is not leased to {labeller} (expired?)")
+                if lease is None:
+                    raise NotLeased(f"query {query_id} is not leased to {labeller}")
+                if lease["expires"] <= now:
+                    labels = c.execute(
+                        "SELECT COUNT(*) AS n FROM labels WHERE query_id=?", (int(query_id),)
+                    ).fetchone()["n"]
+                    others = c.execute(
+                        "SELECT COUNT(*) AS n FROM leases "
+                        "WHERE query_id=? AND labeller<>? AND expires>?",
+                        (int(query_id), labeller, now),
+                    ).fetchone()["n"]
+                    if labels + others >= q["answers_wanted"]:
+                        raise NotLeased(
+                            f"query {query_id}: the lease of {labeller} expired and the query "
+                            "went to another labeller"
+                        )
             cur = c.execute(
                 "INSERT INTO labels(query_id, tiers, labeller, created) VALUES (?, ?, ?, ?)",
                 (int(query_id), judgement.to_json(), labeller, now),

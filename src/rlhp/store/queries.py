@@ -151,6 +151,14 @@ class QueryTable(StoreBase):
                 )
             return self._queries([row])[0]
 
+    def renew_lease(self, query_id: int, labeller: str, lease_seconds: float) -> None:
+        """Start a labeller's lease on a query again from now (once its clips are ready)."""
+        with self._write() as c:
+            c.execute(
+                "UPDATE leases SET expires=? WHERE query_id=? AND labeller=?",
+                (time.time() + lease_seconds, int(query_id), labeller),
+            )
+
     # -- for the labelling server ---------------------------------------------------------------
 
     def count_live_leases(self) -> int:

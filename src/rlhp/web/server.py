@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hmac
 import json
+import math
 import logging
 import re
 import secrets
@@ -343,10 +344,12 @@ class LabelServer:
         reward_model = None
         if model is not None:
             accuracy = model["metrics"].get("val_accuracy")
+            # NaN (too few held-out labels, or all of them "equal") is no number to JSON.
+            finite = accuracy is not None and math.isfinite(float(accuracy))
             reward_model = {
                 "version": model["version"],
                 "n_labels": model["n_labels"],
-                "val_accuracy": None if accuracy is None else float(accuracy),
+                "val_accuracy": float(accuracy) if finite else None,
             }
         clip = self._policy_clip
         info = self.board.info()
@@ -372,6 +375,8 @@ class LabelServer:
         if query is None:
             return None
         left, right = self.query_clips(query)
+        # The lease runs from when the clips are ready, not from before they were rendered.
+        self.store.renew_lease(query.id, labeller, self.lease_seconds)
         return {
             "query_id": query.id,
             "left": left.to_json(),
