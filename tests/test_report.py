@@ -151,3 +151,35 @@ def test_report_of_real_runs(real_runs: Path, tmp_path: Path, capsys) -> None:
     assert rows["true"]["normalised_score_mean"] == "1.0"
     assert rows["full"]["labels"] == "20" and float(rows["full"]["labels_used_mean"]) > 0
     assert float(rows["full"]["env_steps_per_second_mean"]) > 0
+
+
+def test_iqm_and_stratified_bootstrap_intervals_in_the_tables(tmp_path: Path) -> None:
+    """Scores by hand: random 10, true 110, so a return of 10 + 100·s scores s. Task A's four
+    learned seeds score 0, 0.2, 0.6 and 1.0: IQM (middle two) 0.4, mean 0.45."""
+    true = {"reward": "true", "labels_budget": 0}
+    for task, scores in (("A-v0", [0.0, 0.2, 0.6, 1.0]), ("B-v0", [0.5, 0.5, 0.5, 0.9])):
+        write_run(tmp_path, f"{task}-t", [(0, 10.0), (100, 110.0)], env=task, **true)
+        for seed, s in enumerate(scores):
+            curve = [(0, 10.0), (100, 10.0 + 100 * s)]
+            write_run(tmp_path, f"{task}-f{seed}", curve, env=task, seed=seed)
+    result = make_report([tmp_path], tmp_path / "report", reps=2_000)
+    rows = {(r["task"], r["variant"]): r for r in result.rows}
+    a = rows[("A-v0", "full")]
+    assert a["normalised_score_iqm"] == pytest.approx(0.4)
+    assert a["normalised_score_mean"] == pytest.approx(0.45)
+    assert 0.0 <= a["iqm_ci_low"] < 0.4 < a["iqm_ci_high"] <= 1.0
+    b = rows[("B-v0", "full")]
+    assert b["normalised_score_iqm"] == pytest.approx(0.5)  # the outlier 0.9 is trimmed
+    with (tmp_path / "report" / "aggregate.csv").open() as f:
+        (agg,) = list(csv.DictReader(f))
+    # Over both tasks: 0, 0.2 | 0.5, 0.5, 0.5, 0.6 | 0.9, 1.0 → IQM 0.525.
+    assert (agg["variant"], agg["tasks"], agg["runs_per_task"]) == ("full", "2", "4")
+    assert float(agg["iqm"]) == pytest.approx(0.525)
+    assert float(agg["mean"]) == pytest.approx((0.45 * 4 + 0.6 * 4) / 8)
+    assert float(agg["iqm_ci_low"]) <= 0.525 <= float(agg["iqm_ci_high"])
+    text = (tmp_path / "report" / "scores.md").read_text()
+    assert "0.40 [" in text and "### Over all tasks" in text
+    assert (tmp_path / "report" / "scores_vs_labels.png").stat().st_size > 10_000
+    # The same seed gives the same interval.
+    again = make_report([tmp_path], tmp_path / "again", reps=2_000)
+    assert [r["iqm_ci_low"] for r in again.rows] == [r["iqm_ci_low"] for r in result.rows]

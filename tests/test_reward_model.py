@@ -102,7 +102,12 @@ def test_target_ablation_regresses_onto_true_returns():
     data = PreferenceData.build(pairs, 0.3)
     model = _model(loss="target")
     model.fit(data, epochs=60)
-    raw = model._returns(*data.side(np.arange(len(data)), right=False), False).detach().mean(0).numpy()
+    raw = (
+        model._returns(*data.side(np.arange(len(data)), right=False), False)
+        .detach()
+        .mean(0)
+        .numpy()
+    )
     assert np.corrcoef(raw, data.true_left)[0, 1] > 0.9
 
 

@@ -36,6 +36,7 @@ class RunState:
     Attributes:
         env_steps: env steps taken.
         initial_done: the random policy's labels are in and the reward model pre-trained.
+        pretrain_done: the unsupervised pre-training (``--pretrain-steps``) is over.
         next_round: env step of the next asking-and-fitting round (``--sync``).
         next_eval, next_checkpoint: env steps of the next evaluation and checkpoint.
         wall_seconds: wall time of the run so far, over all its sessions.
@@ -48,6 +49,7 @@ class RunState:
 
     env_steps: int = 0
     initial_done: bool = False
+    pretrain_done: bool = False
     next_round: int = 0
     next_eval: int = 0
     next_checkpoint: int = 0

@@ -123,6 +123,39 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="sac: relabel the whole replay buffer with each new reward version (PEBBLE)",
     )
+    p.add_argument(
+        "--reset-critic",
+        action="store_true",
+        help="with --relabel-replay: new critic weights at the first reward version (PEBBLE)",
+    )
+    p.add_argument(
+        "--pretrain-steps",
+        type=_integer,
+        default=None,
+        help="env steps of unsupervised pre-training on a state-entropy reward before the "
+        "first labels (PEBBLE; default 0: the random policy's clips, the paper's)",
+    )
+    p.add_argument(
+        "--learning-starts",
+        type=_integer,
+        default=None,
+        help="sac: random steps before learning starts (default: the preset's)",
+    )
+    p.add_argument(
+        "--schedule", default=None, help="|".join(C.SCHEDULES) + ": how labels spread over a run"
+    )
+    p.add_argument(
+        "--round-every",
+        type=_integer,
+        default=None,
+        help="env steps between asking-and-fitting rounds (default: steps/100 in [1e3, 1e4])",
+    )
+    p.add_argument(
+        "--method",
+        default=None,
+        help="|".join(C.METHODS) + ": a named set of the options above (default paper; "
+        "pebble: SAC, relabelling, pre-training, 50-step segments, r̂ 3×128 tanh)",
+    )
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     p.add_argument("--host", default="127.0.0.1", help="labelling server address (--teacher human)")
     p.add_argument("--port", type=int, default=0, help="labelling server port (0: any free)")
@@ -151,6 +184,12 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         segment_steps=args.segment_steps,
         progress=not args.no_progress,
         relabel_replay=args.relabel_replay or None,
+        reset_critic=args.reset_critic or None,
+        pretrain_steps=args.pretrain_steps,
+        learning_starts=args.learning_starts,
+        schedule=args.schedule,
+        round_every=args.round_every,
+        method=args.method,
         video_every=args.video_every,
     )
     if args.max_label_lag is not None:

@@ -31,6 +31,28 @@ DEFAULT_ENV = "HalfCheetah-v5"
 DEFAULT_STEPS = 200_000
 DEFAULT_LABELS = 700
 
+SCHEDULES = ("paper", "uniform")
+# Named sets of settings (``--method``): the paper's (the defaults), and PEBBLE's (Lee, Smith,
+# Abbeel 2021) where it differs: SAC whose replay buffer is relabelled with every reward version,
+# 9,000 steps of state-entropy pre-training after 1,000 random ones and the critic reset after
+# them, 50-step segments, r̂ 3×128 with a tanh output, and feedback in equal batches every
+# round (5,000 steps here). The ensemble of 3 and disagreement over 10× candidates are shared.
+METHODS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "pebble": {
+        "algo": "sac",
+        "relabel_replay": True,
+        "reset_critic": True,
+        "pretrain_steps": 9_000,
+        "learning_starts": 1_000,
+        "segment_steps": 50,
+        "schedule": "uniform",
+        "round_every": 5_000,
+        "initial_label_fraction": 0.1,
+        "fit": {"hidden": (128, 128, 128), "output": "tanh"},
+    },
+}
+
 
 @dataclass
 class RewardFitConfig:
@@ -56,6 +78,8 @@ class RewardFitConfig:
     max_steps_per_fit: int = 150
     pretrain_epochs: int = 200
     loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
+    # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
+    output: str = "linear"
 
 
 @dataclass
@@ -104,6 +128,19 @@ class TrainConfig:
     # Off-policy agents: give the whole replay buffer the new r̂ at each reward version
     # (PEBBLE, Lee et al. 2021); off keeps the paper's method, where r̂ is applied per step only.
     relabel_replay: bool = False
+    # With relabel_replay: new critic weights at the first reward version (PEBBLE does so after
+    # its unsupervised pre-training, whose values the critic would otherwise keep).
+    reset_critic: bool = False
+    # Env steps of unsupervised pre-training on a state-entropy reward before the first labels,
+    # which then come from that policy's segments (PEBBLE); 0 keeps the random policy's (paper).
+    pretrain_steps: int = 0
+    # Off-policy agents: random actions before learning starts (None keeps the preset's).
+    learning_starts: int | None = None
+    # How labels spread over the run after the first ones: "paper" (a rate ∝ c / (T + c)) or
+    # "uniform" (equal batches every round, PEBBLE).
+    schedule: str = "paper"
+    # The named settings this config started from (``--method``; see METHODS).
+    method: str = "paper"
     progress: bool = True
     tensorboard: bool = True
     fit: RewardFitConfig = field(default_factory=RewardFitConfig)
@@ -151,6 +188,38 @@ class TrainConfig:
             raise RlhpError(f"--label-window must be positive, got {self.label_window}")
         if self.device not in DEVICES:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
+        if self.round_every is not None and self.round_every < 1:
+            raise RlhpError(f"--round-every must be positive, got {self.round_every}")
+        if self.schedule not in SCHEDULES:
+            raise RlhpError(
+                f"unknown --schedule {self.schedule!r}; choose from {', '.join(SCHEDULES)}"
+            )
+        if self.method not in METHODS:
+            raise RlhpError(f"unknown --method {self.method!r}; choose from {', '.join(METHODS)}")
+        if self.reset_critic and not self.relabel_replay:
+            raise RlhpError("--reset-critic needs --relabel-replay (an off-policy agent)")
+        if self.pretrain_steps < 0:
+            raise RlhpError(f"--pretrain-steps must be non-negative, got {self.pretrain_steps}")
+        if self.pretrain_steps and self.reward != "learned":
+            raise RlhpError(
+                "--pretrain-steps: pre-training comes before the first labels; "
+                "a --reward true run has none"
+            )
+        if self.pretrain_steps and self.pretrain_steps >= self.steps:
+            raise RlhpError(
+                f"--pretrain-steps {self.pretrain_steps} leaves nothing of --steps {self.steps}"
+            )
+        if self.learning_starts is not None:
+            if self.learning_starts < 0:
+                raise RlhpError(
+                    f"--learning-starts must be non-negative, got {self.learning_starts}"
+                )
+            if self.algo != "sac":
+                raise RlhpError(
+                    f"--learning-starts is for off-policy agents (sac), not {self.algo}"
+                )
+        if self.fit.output not in ("linear", "tanh"):
+            raise RlhpError(f"unknown reward output {self.fit.output!r}; choose linear or tanh")
 
     def initial_fraction(self) -> float:
         """The share of the label budget asked for on the random policy's segments."""
@@ -164,12 +233,21 @@ class TrainConfig:
         Atari's 10M steps, A2C and 5,500 labels), then the values ``given``."""
         from rlhp.presets import PRESETS
 
+        method = given.get("method") or "paper"
+        if method not in METHODS:
+            raise RlhpError(f"unknown --method {method!r}; choose from {', '.join(METHODS)}")
         preset = PRESETS.get(env_id)
         values = dict(preset.run_defaults) if preset is not None else {}
+        fit_values = dict(values.pop("fit", {}))
+        # The method's settings come over the task's; the options given over both.
+        method_values = dict(METHODS[method])
+        fit_values.update(method_values.pop("fit", {}))
+        values.update(method_values)
         values.update({k: v for k, v in given.items() if v is not None})
-        fit = values.pop("fit", {})
-        if isinstance(fit, dict):  # a preset's changes to the fitting defaults
-            fit = RewardFitConfig(**fit)
+        fit = values.pop("fit", None)
+        if fit is None:
+            fit = RewardFitConfig(**fit_values)
+        values["method"] = method
         return cls(env_id=env_id, fit=fit, **values)
 
     def apply_ablation(self) -> TrainConfig:

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Protocol
 
 import gymnasium as gym
@@ -37,16 +38,42 @@ class PerStepReward:
 
 
 class ReplayRelabel:
-    """Give every stored transition of an off-policy agent the newest r̂."""
+    """Give every stored transition of an off-policy agent the newest r̂.
 
-    def __init__(self) -> None:
+    Args:
+        reset_critic: at the first new version, also give the critic (and its target) fresh
+            weights and optimiser state: PEBBLE does so after its unsupervised pre-training,
+            whose Q-values are of another reward.
+    """
+
+    def __init__(self, reset_critic: bool = False) -> None:
         self.relabels = 0
+        self.reset_critic = reset_critic
+        self.seconds: list[float] = []  # wall time of each relabel
 
     def on_new_version(self, model: RewardModel, agent: BaseAlgorithm) -> None:
         if not isinstance(agent, OffPolicyAlgorithm):
             raise TypeError(f"{type(agent).__name__} has no replay buffer to relabel")
+        started = time.perf_counter()
         relabel_buffer(agent, model)
+        self.seconds.append(time.perf_counter() - started)
+        if self.reset_critic and self.relabels == 0:
+            reset_critic(agent)
         self.relabels += 1
+
+
+def reset_critic(agent: OffPolicyAlgorithm) -> None:
+    """New initial weights for an actor-critic agent's critic, its target a copy of them, and a
+    fresh optimiser (SB3's SAC: ``critic``, ``critic_target``, ``critic.optimizer``)."""
+    critic, target = getattr(agent, "critic", None), getattr(agent, "critic_target", None)
+    if critic is None or target is None:
+        raise TypeError(f"{type(agent).__name__} has no critic to reset")
+    for module in critic.modules():
+        if module is not critic and hasattr(module, "reset_parameters"):
+            module.reset_parameters()
+    target.load_state_dict(critic.state_dict())
+    old = critic.optimizer
+    critic.optimizer = type(old)(critic.parameters(), **old.defaults)
 
 
 def relabel_buffer(agent: OffPolicyAlgorithm, model: RewardModel) -> int:

@@ -30,6 +30,20 @@ import numpy as np
 from rlhp.errors import RlhpError
 
 TRUE_VARIANT = "true"
+# Resamples of the stratified bootstrap behind each 95% interval (rliable; Agarwal et al. 2021).
+BOOTSTRAP_REPS = 5_000
+AGGREGATE_COLUMNS = [
+    "variant",
+    "labels",
+    "tasks",
+    "runs_per_task",
+    "iqm",
+    "iqm_ci_low",
+    "iqm_ci_high",
+    "mean",
+    "mean_ci_low",
+    "mean_ci_high",
+]
 TABLE_COLUMNS = [
     "task",
     "env_steps",
@@ -40,6 +54,9 @@ TABLE_COLUMNS = [
     "true_return_std",
     "normalised_score_mean",
     "normalised_score_std",
+    "normalised_score_iqm",
+    "iqm_ci_low",
+    "iqm_ci_high",
     "labels_used_mean",
     "wall_minutes_mean",
     "env_steps_per_second_mean",
@@ -99,6 +116,7 @@ def variant_of(summary: dict[str, Any]) -> str:
 
     ``true`` for the true reward, else the ablation, else the one option that differs from the
     paper's defaults (``selection:random``, ``teacher:stoc``, ``algo:sac``), else ``full``.
+    A run of a named method other than the paper's (``--method pebble``) is named after it.
     """
     if summary.get("variant"):
         return str(summary["variant"])
@@ -106,8 +124,13 @@ def variant_of(summary: dict[str, Any]) -> str:
         return TRUE_VARIANT
     if summary.get("ablation"):
         return str(summary["ablation"])
-    defaults = {"selection": "disagreement", "teacher": "oracle", "algo": "ppo"}
+    method = summary.get("method") or "paper"
+    defaults = {"selection": "disagreement", "teacher": "oracle"}
+    if method == "paper":
+        defaults["algo"] = "ppo"
     changed = [f"{k}:{summary[k]}" for k, v in defaults.items() if summary.get(k, v) != v]
+    if method != "paper":
+        changed.insert(0, str(method))
     return ",".join(changed) if changed else "full"
 
 
@@ -189,8 +212,39 @@ def _random_return(runs: Sequence[Run]) -> float:
     return _mean(r.summary.get("random_return") for r in (baseline or runs))
 
 
-def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
-    """One row per group with the normalised score and costs (see the module docstring)."""
+def intervals(
+    scores: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0
+) -> dict[str, tuple[float, float, float]]:
+    """IQM and mean of a ``(runs, tasks)`` score matrix, each with its stratified-bootstrap 95%
+    interval: ``{"iqm": (point, low, high), "mean": ...}`` (rliable, Agarwal et al. 2021).
+
+    Runs are resampled within each task. The IQM is the mean of the middle 50% of all scores
+    (with 3 runs of one task nothing is trimmed: it is the mean). NaN where ``scores`` is empty.
+    """
+    scores = np.asarray(scores, dtype=float)
+    if scores.size == 0 or not np.isfinite(scores).all():
+        return {"iqm": (math.nan,) * 3, "mean": (math.nan,) * 3}
+    import warnings
+
+    from rliable import library, metrics
+
+    def both(x: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # arch: RandomState is deprecated
+        point, ci = library.get_interval_estimates(
+            {"s": scores}, both, reps=reps, random_state=np.random.RandomState(seed)
+        )
+    p, c = point["s"], ci["s"]
+    return {
+        "iqm": (float(p[0]), float(c[0, 0]), float(c[1, 0])),
+        "mean": (float(p[1]), float(c[0, 1]), float(c[1, 1])),
+    }
+
+
+def run_scores(groups: Sequence[Group]) -> dict[tuple[tuple[str, int], str], list[float]]:
+    """Each group's normalised scores, in the order of its runs (by seed)."""
     random_return: dict[tuple[str, int], float] = {}
     true_return: dict[tuple[str, int], float] = {}
     by_task: dict[tuple[str, int], list[Run]] = defaultdict(list)
@@ -200,14 +254,86 @@ def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
             true_return[g.task] = _mean(r.summary.get("true_return") for r in g.runs)
     for task, runs in by_task.items():
         random_return[task] = _random_return(runs)
+    out = {}
+    for g in groups:
+        lo, hi = random_return[g.task], true_return.get(g.task, math.nan)
+        span = hi - lo
+        runs = sorted(g.runs, key=lambda r: (_num(r.summary.get("seed")), str(r.path)))
+        # A baseline that did not beat the random policy gives the scale nothing to stand on.
+        out[(g.task, g.line)] = [
+            (_num(r.summary.get("true_return")) - lo) / span if span > 0 else math.nan for r in runs
+        ]
+    return out
+
+
+def aggregate_table(groups: Sequence[Group], reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
+    """One row per line (variant and labels) over every task that has it: IQM and mean of the
+    normalised scores with stratified-bootstrap 95% intervals. Each task contributes the same
+    number of runs (the fewest any of them has, lowest seeds first)."""
+    scores = run_scores(groups)
+    lines: dict[tuple[str, int | None], list[list[float]]] = defaultdict(list)
+    names: dict[tuple[str, int | None], str] = {}
+    for g in groups:
+        if g.variant == TRUE_VARIANT:
+            continue
+        values = [x for x in scores[(g.task, g.line)] if math.isfinite(x)]
+        if values:
+            lines[(g.variant, g.labels)].append(values)
+            names[(g.variant, g.labels)] = g.line
+    rows = []
+    for (variant, labels), per_task in sorted(
+        lines.items(), key=lambda kv: (kv[0][1] or 0, kv[0][0])
+    ):
+        n = min(len(v) for v in per_task)
+        matrix = np.array([v[:n] for v in per_task]).T  # (runs, tasks)
+        est = intervals(matrix, reps)
+        rows.append(
+            {
+                "variant": variant,
+                "labels": labels if labels is not None else "",
+                "tasks": len(per_task),
+                "runs_per_task": n,
+                "iqm": est["iqm"][0],
+                "iqm_ci_low": est["iqm"][1],
+                "iqm_ci_high": est["iqm"][2],
+                "mean": est["mean"][0],
+                "mean_ci_low": est["mean"][1],
+                "mean_ci_high": est["mean"][2],
+            }
+        )
+    return rows
+
+
+def aggregate_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The aggregate table as Markdown."""
+    head = (
+        "| variant | labels | tasks | runs per task | IQM [95% CI] | mean [95% CI] |\n"
+        "|---|---:|---:|---:|---|---|\n"
+    )
+    body = "\n".join(
+        f"| {r['variant']} | {r['labels'] if r['labels'] != '' else '—'} | {r['tasks']} | "
+        f"{r['runs_per_task']} | {_ci(r['iqm'], r['iqm_ci_low'], r['iqm_ci_high'])} | "
+        f"{_ci(r['mean'], r['mean_ci_low'], r['mean_ci_high'])} |"
+        for r in rows
+    )
+    note = (
+        "\nNormalised scores over all tasks of a line; IQM: the mean of the middle 50% of the "
+        "runs' scores; intervals: stratified bootstrap (runs resampled within each task, "
+        f"{BOOTSTRAP_REPS:,} resamples; rliable, Agarwal et al. 2021).\n"
+    )
+    return head + body + "\n" + note
+
+
+def score_table(groups: Sequence[Group], reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
+    """One row per group with the normalised score and costs (see the module docstring)."""
+    all_scores = run_scores(groups)
     rows = []
     for g in groups:
         returns = [_num(r.summary.get("true_return")) for r in g.runs]
-        lo, hi = random_return[g.task], true_return.get(g.task, math.nan)
-        span = hi - lo
-        # A baseline that did not beat the random policy gives the scale nothing to stand on.
-        scores = [(x - lo) / span if span > 0 else math.nan for x in returns]
+        scores = all_scores[(g.task, g.line)]
         wall = [_num(r.summary.get("wall_seconds")) / 60 for r in g.runs]
+        finite = np.array([x for x in scores if math.isfinite(x)])
+        iqm = intervals(finite[:, None], reps)["iqm"] if finite.size else (math.nan,) * 3
         rows.append(
             {
                 "task": g.task[0],
@@ -219,6 +345,9 @@ def score_table(groups: Sequence[Group]) -> list[dict[str, Any]]:
                 "true_return_std": _std(returns),
                 "normalised_score_mean": _mean(scores),
                 "normalised_score_std": _std(scores),
+                "normalised_score_iqm": iqm[0],
+                "iqm_ci_low": iqm[1],
+                "iqm_ci_high": iqm[2],
                 "labels_used_mean": _mean(r.summary.get("labels_used") for r in g.runs),
                 "wall_minutes_mean": _mean(wall),
                 "env_steps_per_second_mean": _mean(
@@ -248,8 +377,8 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
     """The score table as Markdown, with mean ± std over seeds."""
     head = (
         "| task | steps | variant | labels | seeds | true return | normalised score | "
-        "labels used | wall (min) | steps/s | reward val. acc. | r̂–r corr. |\n"
-        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        "IQM [95% CI] | labels used | wall (min) | steps/s | reward val. acc. | r̂–r corr. |\n"
+        "|---|---:|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|\n"
     )
     lines = []
     for r in rows:
@@ -264,6 +393,7 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
                     str(r["seeds"]),
                     _pm(r["true_return_mean"], r["true_return_std"], 1),
                     _pm(r["normalised_score_mean"], r["normalised_score_std"], 2),
+                    _ci(r["normalised_score_iqm"], r["iqm_ci_low"], r["iqm_ci_high"]),
                     _fmt(r["labels_used_mean"], 0),
                     _fmt(r["wall_minutes_mean"], 1),
                     _fmt(r["env_steps_per_second_mean"], 0),
@@ -276,7 +406,8 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
     note = (
         "\nNormalised score: (R − R_random) / (R_true − R_random) of the final true return, "
         "R_true the mean of the true-reward runs of the same task and steps; mean ± std over "
-        "seeds; — where there is no baseline or it did not beat the random policy.\n"
+        "seeds; IQM with its stratified-bootstrap 95% interval (rliable); — where there is no "
+        "baseline or it did not beat the random policy.\n"
     )
     return head + "\n".join(lines) + "\n" + note
 
@@ -338,6 +469,60 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
     return paths
 
 
+def plot_score_vs_labels(
+    rows: Sequence[dict[str, Any]], aggregate: Sequence[dict[str, Any]], path_stem: Path
+) -> list[Path]:
+    """Normalised score (IQM with its 95% interval) against the label budget: one panel per
+    task and one over all tasks, one line per variant; 1.0 is the true-reward baseline.
+    Writes ``path_stem.png`` and ``.svg``; nothing (``[]``) without learned-reward rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    learned = [r for r in rows if r["labels"] != "" and math.isfinite(r["normalised_score_iqm"])]
+    if not learned:
+        return []
+    panels: list[tuple[str, list[dict[str, Any]], str]] = []
+    for task in sorted({(r["task"], r["env_steps"]) for r in learned}):
+        task_rows = [r for r in learned if (r["task"], r["env_steps"]) == task]
+        panels.append((f"{task[0]} ({task[1]:,} steps)", task_rows, "normalised_score_iqm"))
+    if len(panels) > 1 and aggregate:
+        panels.append(("all tasks", [dict(r, task="all") for r in aggregate], "iqm"))
+    variants = sorted({r["variant"] for r in learned})
+    colours = {v: plt.get_cmap("tab10")(i % 10) for i, v in enumerate(variants)}
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
+    for ax, (title, panel_rows, key) in zip(axes.flat, panels, strict=True):
+        low_key, high_key = ("iqm_ci_low", "iqm_ci_high")
+        for variant in variants:
+            pts = sorted((int(r["labels"]), r) for r in panel_rows if r["variant"] == variant)
+            if not pts:
+                continue
+            x = np.array([p[0] for p in pts])
+            y = np.array([p[1][key] for p in pts])
+            lo = np.array([p[1][low_key] for p in pts])
+            hi = np.array([p[1][high_key] for p in pts])
+            ax.errorbar(x, y, yerr=[y - lo, hi - y], marker="o", capsize=3, lw=1.6,
+                        color=colours[variant], label=variant)  # fmt: skip
+        ax.axhline(1.0, color="black", ls="--", lw=1, label="true reward")
+        ax.axhline(0.0, color="grey", ls=":", lw=1, label="random policy")
+        ax.set_xscale("log")
+        budgets = sorted({int(r["labels"]) for r in panel_rows})
+        ax.set_xticks(budgets, [str(b) for b in budgets])
+        ax.minorticks_off()
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("labels")
+        ax.set_ylabel("normalised score (IQM, 95% CI)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    paths = [path_stem.with_suffix(".png"), path_stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=120)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return paths
+
+
 @dataclass
 class ReportResult:
     """What ``make_report`` wrote and from how many runs."""
@@ -350,10 +535,17 @@ class ReportResult:
     unfinished: list[Path]
 
 
-def make_report(dirs: Sequence[str | Path], out: str | Path, title: str = "") -> ReportResult:
+def make_report(
+    dirs: Sequence[str | Path],
+    out: str | Path,
+    title: str = "",
+    reps: int = BOOTSTRAP_REPS,
+) -> ReportResult:
     """Find the runs under ``dirs`` and write the figure and the score table into ``out``.
 
-    Writes ``learning_curves.png``, ``learning_curves.svg``, ``scores.csv`` and ``scores.md``.
+    Writes ``learning_curves.png|.svg``, ``scores.csv`` and ``scores.md`` (per task, and over
+    all tasks: ``aggregate.csv``), and ``scores_vs_labels.png|.svg`` where there are
+    learned-reward runs.
 
     Raises:
         RlhpError: if a directory is missing or holds no finished run.
@@ -365,10 +557,20 @@ def make_report(dirs: Sequence[str | Path], out: str | Path, title: str = "") ->
     out.mkdir(parents=True, exist_ok=True)
     groups = group_runs(runs)
     figures = plot_curves(groups, out / "learning_curves", title)
-    rows = score_table(groups)
+    rows = score_table(groups, reps)
+    aggregate = aggregate_table(groups, reps)
+    figures += plot_score_vs_labels(rows, aggregate, out / "scores_vs_labels")
     table_csv, table_md = out / "scores.csv", out / "scores.md"
     write_table_csv(rows, table_csv)
-    table_md.write_text(table_markdown(rows))
+    with (out / "aggregate.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=AGGREGATE_COLUMNS)
+        writer.writeheader()
+        for row in aggregate:
+            writer.writerow({k: _csv_value(row[k]) for k in AGGREGATE_COLUMNS})
+    text = table_markdown(rows)
+    if aggregate:
+        text += "\n### Over all tasks\n\n" + aggregate_markdown(aggregate)
+    table_md.write_text(text)
     return ReportResult(figures, table_csv, table_md, rows, len(runs), unfinished)
 
 
@@ -414,6 +616,12 @@ def _fmt(x: float, digits: int) -> str:
     return f"{x:,.{digits}f}" if math.isfinite(x) else "—"
 
 
+def _ci(point: float, low: float, high: float, digits: int = 2) -> str:
+    if not math.isfinite(point):
+        return "—"
+    return f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
 def _pm(mean: float, std: float, digits: int) -> str:
     if not math.isfinite(mean):
         return "—"
@@ -428,7 +636,9 @@ def _csv_value(x: Any) -> Any:
 
 def _report_command(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path(args.dirs[0]) / "report"
-    result = make_report(args.dirs, out, title=args.title or "")
+    if args.bootstrap_reps < 100:
+        raise RlhpError(f"--bootstrap-reps must be at least 100, got {args.bootstrap_reps}")
+    result = make_report(args.dirs, out, title=args.title or "", reps=args.bootstrap_reps)
     print(result.table_md.read_text(), end="")
     print(
         f"{result.n_runs} runs; wrote {', '.join(str(p) for p in result.figures)}, "
@@ -447,11 +657,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Find finished runs (summary.json, evaluations.csv) under DIR... and write "
             "learning_curves.png/.svg (true return vs env steps, mean ± std over seeds, one "
-            "panel per task) and scores.md/.csv (normalised score against the true-reward "
-            "baseline, labels used, wall time, steps/s)."
+            "panel per task), scores.md/.csv (normalised score against the true-reward "
+            "baseline as mean ± std and as IQM with a stratified-bootstrap 95% interval, per "
+            "task and over all tasks; labels used, wall time, steps/s) and "
+            "scores_vs_labels.png/.svg."
         ),
     )
     p.add_argument("dirs", nargs="+", metavar="DIR", help="run directories or folders of them")
     p.add_argument("--out", default=None, help="output directory (default: FIRST_DIR/report)")
     p.add_argument("--title", default=None, help="figure title")
+    p.add_argument(
+        "--bootstrap-reps",
+        type=int,
+        default=BOOTSTRAP_REPS,
+        help=f"resamples for the 95%% intervals (default {BOOTSTRAP_REPS:,})",
+    )
     p.set_defaults(func=_report_command)

@@ -19,16 +19,23 @@ class LabelSchedule:
     beginning of training", then a rate "roughly proportional to 2·10⁶/(T + 2·10⁶)". Integrating
     that rate gives ``c · ln(1 + T/c)``, scaled so the whole budget is used exactly at the last
     step: ``due(T) = n₀ + (N − n₀) · ln(1 + T/c) / ln(1 + T_total/c)``.
+
+    ``kind="uniform"`` spreads the labels after the first ones evenly over the run instead,
+    ``due(T) = n₀ + (N − n₀) · T / T_total``: with asking in rounds, equal batches every round
+    (PEBBLE's feedback schedule).
     """
 
     total_labels: int
     total_steps: int
     initial_fraction: float = 0.25
     c: float = 2e6
+    kind: str = "paper"
 
     def __post_init__(self) -> None:
         if self.total_labels < 0 or self.total_steps <= 0 or self.c <= 0:
             raise ValueError(f"invalid schedule {self}")
+        if self.kind not in ("paper", "uniform"):
+            raise ValueError(f"unknown schedule kind {self.kind!r}")
         if not 0.0 <= self.initial_fraction <= 1.0:
             raise ValueError(f"initial_fraction must be in [0, 1], got {self.initial_fraction}")
 
@@ -36,7 +43,7 @@ class LabelSchedule:
     def for_run(cls, cfg: TrainConfig, preset: EnvPreset) -> LabelSchedule:
         """The schedule of a run: its budget, the task's rate constant (2·10⁶ on MuJoCo, 5·10⁶
         on Atari) and its first labels (a fraction, or a number such as Atari's 500)."""
-        return cls(cfg.labels, cfg.steps, cfg.initial_fraction(), preset.label_rate_c)
+        return cls(cfg.labels, cfg.steps, cfg.initial_fraction(), preset.label_rate_c, cfg.schedule)
 
     @property
     def initial(self) -> int:
@@ -47,7 +54,10 @@ class LabelSchedule:
         n0 = self.initial
         if step <= 0:
             return n0
-        frac = math.log1p(min(step, self.total_steps) / self.c) / math.log1p(
-            self.total_steps / self.c
-        )
+        if self.kind == "uniform":
+            frac = min(step, self.total_steps) / self.total_steps
+        else:
+            frac = math.log1p(min(step, self.total_steps) / self.c) / math.log1p(
+                self.total_steps / self.c
+            )
         return min(self.total_labels, n0 + math.floor((self.total_labels - n0) * frac + 1e-9))

@@ -24,8 +24,10 @@ def build_summary(
     wall: float,
     store: Store,
     fitter: RewardFitter | None,
+    relabel_seconds: list[float] | None = None,
 ) -> dict[str, Any]:
-    """Everything a reader of the run wants first; ``fitter`` is ``None`` on the true reward."""
+    """Everything a reader of the run wants first; ``fitter`` is ``None`` on the true reward;
+    ``relabel_seconds`` the wall time of each replay-buffer relabel (``--relabel-replay``)."""
     learned = cfg.reward == "learned"
     policy_seconds = state.policy_seconds or 0.0
     summary: dict[str, Any] = {
@@ -37,6 +39,8 @@ def build_summary(
         "teacher": cfg.teacher if learned else None,
         "selection": cfg.selection if learned else None,
         "ablation": cfg.ablation,
+        "method": cfg.method,
+        "pretrain_steps": cfg.pretrain_steps,
         "labels_budget": cfg.labels if learned else 0,
         "env_steps": state.env_steps,
         "steps_budget": cfg.steps,
@@ -54,6 +58,10 @@ def build_summary(
         "reward_val_accuracy": None,
         "reward_true_correlation": None,
     }
+    if relabel_seconds:
+        summary["relabels"] = len(relabel_seconds)
+        summary["relabel_seconds_mean"] = round(float(np.mean(relabel_seconds)), 4)
+        summary["relabel_seconds_total"] = round(float(np.sum(relabel_seconds)), 2)
     if fitter is not None:
         model = fitter.model
         data = fitter.dataset()

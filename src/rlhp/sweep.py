@@ -66,7 +66,8 @@ def builtin_variant(name: str) -> Variant:
 
     ``true`` is RL on the true reward; ``full`` the method with the paper's defaults; each
     ablation name of :data:`rlhp.config.ABLATIONS` that ablation; ``selection:X``, ``teacher:X``
-    and ``algo:X`` the full method with that one option changed.
+    and ``algo:X`` the full method with that one option changed; ``method:X`` a named method
+    (``method:pebble``).
 
     Raises:
         RlhpError: for a name that is none of these.
@@ -78,12 +79,17 @@ def builtin_variant(name: str) -> Variant:
     if name in C.ABLATIONS:
         return Variant(name, {"ablation": name})
     key, sep, value = name.partition(":")
-    choices = {"selection": C.SELECTIONS, "teacher": C.SYNTHETIC_TEACHERS, "algo": C.ALGOS}
+    choices = {
+        "selection": C.SELECTIONS,
+        "teacher": C.SYNTHETIC_TEACHERS,
+        "algo": C.ALGOS,
+        "method": tuple(C.METHODS),
+    }
     if sep and key in choices and (value in choices[key] or key == "teacher"):
         return Variant(name, {key: value})
     raise RlhpError(
         f"unknown variant {name!r}; use true, full, an ablation ({', '.join(C.ABLATIONS)}), "
-        "selection:X, teacher:X, algo:X, or {name: ..., args: {...}}"
+        "selection:X, teacher:X, algo:X, method:X, or {name: ..., args: {...}}"
     )
 
 

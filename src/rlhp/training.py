@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import signal
 import threading
@@ -29,6 +28,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
+from rlhp import warmup
 from rlhp.agents import algo_class, check_action_space, make_agent, resolve_device
 from rlhp.callbacks import run_callbacks
 from rlhp.checkpoints import Checkpoints, RunState
@@ -38,6 +38,7 @@ from rlhp.coordination import AsyncCoordinator, Coordinator, SyncCoordinator
 from rlhp.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
 from rlhp.errors import RlhpError, Terminated
 from rlhp.evaluation import EvalLog, evaluate, random_policy
+from rlhp.exploration import StateEntropyReward
 from rlhp.presets import EnvPreset, get_preset
 from rlhp.progress import Board, RunInfo
 from rlhp.reward import RewardModel, make_reward_model
@@ -72,6 +73,10 @@ def run_preset(cfg: TrainConfig) -> EnvPreset:
         overrides["segment_steps"] = cfg.segment_steps
     if cfg.label_rate_c is not None:
         overrides["label_rate_c"] = cfg.label_rate_c
+    if cfg.learning_starts is not None:
+        algos = dict(preset.algo_kwargs)
+        algos[cfg.algo] = {**algos.get(cfg.algo, {}), "learning_starts": cfg.learning_starts}
+        overrides["algo_kwargs"] = algos
     if cfg.end_penalty is not None:
         wrap = preset.wrap
         if not isinstance(wrap, functools.partial) or "end_penalty" not in wrap.keywords:
@@ -124,6 +129,8 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
                 make_reward_model(env.observation_space, env.action_space, cfg.fit)
             except TypeError as exc:
                 raise RlhpError(str(exc)) from None
+        if cfg.pretrain_steps:
+            StateEntropyReward(warmup.obs_size(env.observation_space), memory=1)  # no pixels
     finally:
         env.close()
     teacher = None
@@ -167,7 +174,6 @@ class Run:
         self.status = StatusLine(cfg.steps, f"{cfg.env_id} {cfg.reward}", cfg.progress)
         self.curve = EvalLog(self.rundir)
         self.checkpoints = Checkpoints(self.rundir)
-        self.consumer: RewardConsumer = ReplayRelabel() if cfg.relabel_replay else PerStepReward()
 
         base = DummyVecEnv([lambda: Monitor(preset.make_env()) for _ in range(preset.n_envs)])
         base.seed(cfg.seed)
@@ -213,6 +219,10 @@ class Run:
             if plan.resume:
                 # Killed before its first checkpoint: the policy starts again, labels are kept.
                 self.curve.reset()
+        self.consumer: RewardConsumer = PerStepReward()
+        if cfg.relabel_replay:
+            # The critic is reset at the run's first reward version, not again after a resume.
+            self.consumer = ReplayRelabel(cfg.reset_critic and not self.state.initial_done)
 
     # -- the loop -----------------------------------------------------------------------------
 
@@ -225,7 +235,9 @@ class Run:
             if coordinator is not None:
                 coordinator.start()
                 if not self.state.initial_done:
-                    self._initial_labels(coordinator)
+                    if cfg.pretrain_steps and not self.state.pretrain_done:
+                        warmup.pretrain(self)
+                    warmup.initial_labels(self, coordinator)
             remaining = cfg.steps - self.state.env_steps
             if remaining >= self.preset.n_envs:
                 self.agent.learn(
@@ -251,25 +263,6 @@ class Run:
             self.store.close()
             if previous_handler is not None:
                 signal.signal(signal.SIGTERM, previous_handler)
-
-    def _initial_labels(self, coordinator: Coordinator) -> None:
-        """Paper A.1: the first labels come from the random initial policy, then pre-training."""
-        n0 = coordinator.schedule.initial
-        seg, n = self.preset.segment_steps, self.preset.n_envs
-        steps = min(max(2 * n0 * seg, 4 * seg * n), self.cfg.steps // 10)
-        # Enough segments that n0 distinct pairs exist: S (S − 1) / 2 ≥ n0.
-        segments = math.ceil((1 + math.sqrt(1 + 8 * n0)) / 2) + 1
-        steps = max(steps, min(math.ceil(segments / n) * seg * n, self.cfg.steps // 2))
-        steps = max(n, steps - steps % n)
-        act = random_policy(self.preset, self.cfg.seed)
-        obs: Any = self.reward_env.reset()
-        while self.reward_env.env_steps + n <= steps:
-            obs, _, _, _ = self.reward_env.step(act(obs))
-        self.state.env_steps = self.reward_env.env_steps
-        self.status.steps(self.state.env_steps)
-        coordinator.initial(self.state.env_steps)
-        self.state.initial_done = True
-        self.state.next_round = self.reward_env.env_steps + coordinator.round_every
 
     def _new_reward_version(self) -> None:
         assert self.model is not None
@@ -334,8 +327,9 @@ class Run:
         self.state.eval_seconds += time.time() - started
         self.state.env_steps = self.reward_env.env_steps
         fitter = self.coordinator.fitter if self.coordinator is not None else None
+        relabels = getattr(self.consumer, "seconds", None)
         summary = build_summary(
-            cfg, self.state, returns, random_returns, self._wall(), self.store, fitter
+            cfg, self.state, returns, random_returns, self._wall(), self.store, fitter, relabels
         )
         self.checkpoint()
         atomic_write_text(self.rundir.summary, json.dumps(summary, indent=2))

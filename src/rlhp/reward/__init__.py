@@ -56,6 +56,11 @@ def make_reward_model(
     else:
         encoder = FeatureEncoder(observation_space, action_space)
         net = EnsembleMLP(
-            cfg.ensemble_size, encoder.dim, tuple(cfg.hidden), cfg.leaky_relu_slope, cfg.dropout
+            cfg.ensemble_size,
+            encoder.dim,
+            tuple(cfg.hidden),
+            cfg.leaky_relu_slope,
+            cfg.dropout,
+            cfg.output,
         )
     return EnsembleRewardModel(net, encoder, cfg, reward_std, seed, device)

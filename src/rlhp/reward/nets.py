@@ -29,16 +29,32 @@ class EnsembleNetwork(nn.Module, ABC):
     def l2(self) -> torch.Tensor: ...
 
 
+# What the last layer's output goes through: nothing (the paper) or tanh (PEBBLE's r̂).
+OUTPUTS = ("linear", "tanh")
+
+
 class EnsembleMLP(EnsembleNetwork):
-    """``k`` independent MLPs evaluated together; paper A.1: 2×64, leaky ReLU (α = 0.01)."""
+    """``k`` independent MLPs evaluated together; paper A.1: 2×64, leaky ReLU (α = 0.01).
+
+    ``output="tanh"`` bounds each member's raw output to (−1, 1) before the normalisation, as
+    PEBBLE's reward model does (Lee et al. 2021: 3×128, tanh)."""
 
     def __init__(
-        self, k: int, in_dim: int, hidden: tuple[int, ...], slope: float, dropout: float
+        self,
+        k: int,
+        in_dim: int,
+        hidden: tuple[int, ...],
+        slope: float,
+        dropout: float,
+        output: str = "linear",
     ) -> None:
         super().__init__()
+        if output not in OUTPUTS:
+            raise ValueError(f"unknown output {output!r}; choose from {', '.join(OUTPUTS)}")
         self.k = k
         self.slope = slope
         self.dropout = dropout
+        self.output = output
         dims = [in_dim, *hidden, 1]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
@@ -59,6 +75,8 @@ class EnsembleMLP(EnsembleNetwork):
                 x = F.leaky_relu(x, self.slope)
                 if self.dropout > 0:
                     x = F.dropout(x, self.dropout, self.training)
+        if self.output == "tanh":
+            x = torch.tanh(x)
         return x.squeeze(-1)
 
     def l2(self) -> torch.Tensor:
@@ -86,7 +104,8 @@ class FusedMLP:
     most of the cost. So the members are laid side by side: one matmul per layer for the whole
     ensemble (block-diagonal after the first), the input standardisation folded into the first
     layer and the output normalisation and the mean over members into the last. Folding is
-    done in float64, so it loses nothing; the layers are then float32.
+    done in float64, so it loses nothing; the layers are then float32. With a tanh output the
+    last layer stays one column per member, and the normalised mean comes after the tanh.
     """
 
     def __init__(
@@ -100,6 +119,7 @@ class FusedMLP:
     ) -> None:
         k = net.k
         self.slope = net.slope
+        self.tanh = net.output == "tanh"
         ws = [w.detach().double().numpy() for w in net.weights]  # (k, d_in, d_out)
         bs = [b.detach().double().numpy()[:, 0, :] for b in net.biases]  # (k, d_out)
         m, s = in_mean.double().numpy(), in_std.double().numpy()
@@ -121,10 +141,14 @@ class FusedMLP:
         # Last layer: mean over members of (raw_j − mean_j) / std_j · reward_std.
         scale = reward_std / (k * os_)  # (k,)
         w_last, b_last = layers[-1]
-        layers[-1] = (
-            (w_last * scale[None, :]).sum(1, keepdims=True),
-            np.array([float(((b_last - om) * scale).sum())]),
-        )
+        if self.tanh:  # r̂ = tanh(raw) · scale − Σ mean_j · scale_j, after the last layer
+            self.out_scale = scale.astype(np.float32)
+            self.out_offset = np.float32(-(om * scale).sum())
+        else:
+            layers[-1] = (
+                (w_last * scale[None, :]).sum(1, keepdims=True),
+                np.array([float(((b_last - om) * scale).sum())]),
+            )
         self.layers = [(w.astype(np.float32), b.astype(np.float32)) for w, b in layers]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -135,6 +159,8 @@ class FusedMLP:
             x = x @ w + b
             if i < last:
                 x = np.maximum(x, slope * x) if 0 <= slope <= 1 else np.where(x > 0, x, slope * x)
+        if self.tanh:
+            return (np.tanh(x) @ self.out_scale + self.out_offset).astype(np.float32)
         return x[:, 0].astype(np.float32)
 
 
