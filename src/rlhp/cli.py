@@ -11,7 +11,14 @@ from rlhp import config as C
 from rlhp.errors import RlhpError, Terminated
 
 # Subcommands that live beside their library module; each module has ``register(subparsers)``.
-_SUBCOMMAND_MODULES = ("rlhp.web.cli", "rlhp.sweep", "rlhp.report", "rlhp.video", "rlhp.inspection")
+_SUBCOMMAND_MODULES = (
+    "rlhp.web.cli",
+    "rlhp.sweep",
+    "rlhp.report",
+    "rlhp.video",
+    "rlhp.inspection",
+    "rlhp.store.backup",
+)
 
 
 def _integer(text: str) -> int:

@@ -70,6 +70,11 @@ class RunDir:
         return self.root / "videos"
 
     @property
+    def backups(self) -> Path:
+        """Consistent copies of the store (``rlhp backup``; a run's own at each checkpoint)."""
+        return self.root / "backups"
+
+    @property
     def lock(self) -> Path:
         return self.root / "lock"
 

@@ -47,6 +47,7 @@ from rlhp.rundir import RunDir, RunLock
 from rlhp.schedule import LabelSchedule
 from rlhp.status import StatusLine
 from rlhp.store import Store
+from rlhp.store.backup import scheduled_backup
 from rlhp.summary import build_summary
 from rlhp.teachers import Teacher, make_teacher
 
@@ -344,6 +345,8 @@ class Run:
         rng = self.coordinator.query_rng() if self.coordinator is not None else None
         self.state.query_rng = dict(rng.bit_generator.state) if rng is not None else None
         self.checkpoints.save(self.state, self.agent, self.train_env, self.model)
+        if self.learned:  # the labels, copied whole beside the live store (the newest two)
+            scheduled_backup(self.rundir.root, self.state.env_steps)
 
     def _restore(self, ckpt: Path) -> None:
         saved = self.checkpoints.state(ckpt)

@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import hmac
 import json
-import math
 import logging
+import math
 import re
 import secrets
 import socket

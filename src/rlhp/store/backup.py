@@ -1,0 +1,116 @@
+"""Consistent copies of a live store (``rlhp backup``, and a run's own at each checkpoint).
+
+Copying ``rlhp.sqlite`` by hand misses what is still in its write-ahead log (``-wal``): the most
+recent labels. SQLite's online backup copies the database as one transaction sees it, WAL
+included, while the run goes on writing; the copy is a single self-contained file (no ``-wal``),
+checked with ``PRAGMA integrity_check`` before it is called done.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from rlhp.durable import fsync_dir
+from rlhp.errors import RlhpError
+from rlhp.rundir import DB_NAME, RunDir
+
+# A run keeps this many of its own backups (the newest ones).
+KEEP = 2
+# Pages copied per step of the online backup; between steps the run's writers get the lock.
+PAGES_PER_STEP = 256
+
+
+@dataclass(frozen=True)
+class BackupInfo:
+    path: Path
+    labels: int
+    segments: int
+    bytes: int
+    seconds: float
+
+
+def backup_store(run_dir: str | Path, out: str | Path) -> BackupInfo:
+    """Copy ``run_dir``'s store to ``out`` (a new file) while others may write to it.
+
+    Raises:
+        RlhpError: no store there, ``out`` exists, or the copy fails its integrity check.
+    """
+    src_path = Path(run_dir) / DB_NAME
+    if not src_path.is_file():
+        raise RlhpError(f"{run_dir} is not an rlhp run directory (no {DB_NAME})")
+    out = Path(out)
+    if out.exists():
+        raise RlhpError(f"{out} exists; choose another --out")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    tmp = out.with_name(out.name + ".partial")
+    tmp.unlink(missing_ok=True)
+    src = sqlite3.connect(f"file:{src_path}?mode=ro", uri=True, timeout=60.0)
+    dst = sqlite3.connect(tmp)
+    try:
+        src.backup(dst, pages=PAGES_PER_STEP)
+        # One file: the copy needs no -wal beside it.
+        dst.execute("PRAGMA journal_mode=DELETE")
+        check = dst.execute("PRAGMA integrity_check").fetchone()[0]
+        if check != "ok":
+            raise RlhpError(f"the copy of {src_path} failed its integrity check: {check}")
+        labels = dst.execute("SELECT COUNT(*) FROM labels").fetchone()[0]
+        segments = dst.execute("SELECT COUNT(*) FROM segments").fetchone()[0]
+    except sqlite3.Error as exc:
+        tmp.unlink(missing_ok=True)
+        raise RlhpError(f"backup of {src_path} failed: {exc}") from exc
+    finally:
+        dst.close()
+        src.close()
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, out)
+    fsync_dir(out.parent)
+    return BackupInfo(out, labels, segments, out.stat().st_size, time.perf_counter() - started)
+
+
+def scheduled_backup(run_dir: str | Path, env_steps: int, keep: int = KEEP) -> BackupInfo:
+    """A run's own backup, ``RUN_DIR/backups/rlhp-step-N.sqlite``; only the newest ``keep``
+    stay."""
+    folder = RunDir(run_dir).backups
+    out = folder / f"rlhp-step-{env_steps:010d}.sqlite"
+    if out.exists():
+        out.unlink()
+    info = backup_store(run_dir, out)
+    for old in sorted(folder.glob("rlhp-step-*.sqlite"))[:-keep]:
+        old.unlink(missing_ok=True)
+    return info
+
+
+def _backup_command(args: argparse.Namespace) -> int:
+    out = args.out or str(RunDir(args.run_dir).backups / time.strftime("rlhp-%Y%m%d-%H%M%S.sqlite"))
+    info = backup_store(args.run_dir, out)
+    print(
+        f"backed up {info.labels} labels and {info.segments} segments to {info.path} "
+        f"({info.bytes / 2**20:.1f} MiB, {info.seconds:.1f} s); to use it: copy it to "
+        f"RUN_DIR/{DB_NAME} of a run directory"
+    )
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``rlhp backup`` to the CLI."""
+    p = subparsers.add_parser(
+        "backup",
+        help="a consistent copy of a run's store, also while the run writes to it",
+        description=(
+            "Copy RUN_DIR's store (labels, segments, queries, reward-model versions) with "
+            "SQLite's online backup: what a plain copy of rlhp.sqlite would miss from its "
+            "write-ahead log is included, and the run may go on writing meanwhile."
+        ),
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
+    p.add_argument(
+        "--out", default=None, help="the copy (default RUN_DIR/backups/rlhp-DATE-TIME.sqlite)"
+    )
+    p.set_defaults(func=_backup_command)
