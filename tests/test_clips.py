@@ -113,8 +113,9 @@ def test_the_clip_cache_is_keyed_by_the_segments_content(tmp_path: Path) -> None
 
 
 def test_segment_without_state_is_an_honest_plot(tmp_path: Path) -> None:
-    segment = stepped_segment("CartPole-v1", steps=10)
-    assert segment.states is None
+    stepped = stepped_segment("CartPole-v1", steps=10)
+    # An env whose state rlhp cannot restore (say, a user's own): the same clip, no states.
+    segment = Segment(stepped.obs, stepped.actions, stepped.true_rewards, None, 100, 1)
     renderer = ClipRenderer(tmp_path, "CartPole-v1", size=96)
     try:
         clip = renderer.clip(segment)
@@ -124,6 +125,36 @@ def test_segment_without_state_is_an_honest_plot(tmp_path: Path) -> None:
     frames = tiles(tmp_path / "clips" / clip.name, clip)
     assert all(f.std() > 5 for f in frames)
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).max() > 100, "cursor moves"
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v1", "MountainCarContinuous-v0"])
+def test_classic_control_is_drawn_by_its_own_renderer_from_the_stored_state(
+    tmp_path: Path, env_id: str
+) -> None:
+    """Issue 12: CartPole, Pendulum and MountainCar showed a plot of unlabelled lines; their
+    state can be set and drawn by the env's own renderer, which is what a person can judge."""
+    segment = stepped_segment(env_id, steps=12)
+    assert segment.states is not None and len(segment.states) == 12
+    renderer = ClipRenderer(tmp_path, env_id, size=120)
+    try:
+        clip = renderer.clip(segment)
+    finally:
+        renderer.close()
+    assert clip.kind == "render" and clip.frames == 12
+    assert max(clip.width, clip.height) == 120
+    frames = tiles(tmp_path / "clips" / clip.name, clip)
+    # The env's renderer, fed each stored state, draws the same pictures as it did in the run.
+    env = get_preset(env_id).make_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    from rlhp.envs import set_physics_state
+
+    set_physics_state(env, segment.states[5])
+    expected = np.asarray(
+        Image.fromarray(np.asarray(env.render())).resize((clip.width, clip.height))
+    )
+    env.close()
+    assert np.abs(frames[5].astype(int) - expected.astype(int)).mean() < 12  # JPEG and scaling
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).max() > 50, "it moves"
 
 
 def test_image_observations_are_shown_as_they_are(tmp_path: Path) -> None:

@@ -54,12 +54,21 @@ def quiet_repeated_mujoco_warnings() -> None:
         mujoco.set_mju_user_warning(_mujoco_warning)
 
 
+def _is_classic_control(env: gym.Env) -> bool:
+    return type(env.unwrapped).__module__.startswith("gymnasium.envs.classic_control")
+
+
 def physics_state(env: gym.Env) -> np.ndarray | None:
-    """The replayable simulator state of a MuJoCo env (``qpos ‖ qvel``), else ``None``."""
-    data = getattr(env.unwrapped, "data", None)
-    if data is None or not hasattr(data, "qpos"):
-        return None
-    return np.concatenate([data.qpos, data.qvel]).astype(np.float64)
+    """The replayable simulator state of an env: MuJoCo's ``qpos ‖ qvel``, or a classic-control
+    task's own ``state`` (CartPole's cart and pole, Pendulum's angle and speed, Acrobot's two
+    joints, MountainCar's position and speed, which its renderer draws from); else ``None``."""
+    unwrapped: Any = env.unwrapped
+    data = getattr(unwrapped, "data", None)
+    if data is not None and hasattr(data, "qpos"):
+        return np.concatenate([data.qpos, data.qvel]).astype(np.float64)
+    if _is_classic_control(env) and getattr(unwrapped, "state", None) is not None:
+        return np.array(unwrapped.state, dtype=np.float64).reshape(-1)
+    return None
 
 
 def aim_at_robot(env: gym.Env) -> None:
@@ -81,9 +90,14 @@ def aim_at_robot(env: gym.Env) -> None:
 
 def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
     """Restore a state captured by :func:`physics_state` (used to render clips)."""
-    unwrapped: Any = env.unwrapped  # a MujocoEnv (it has ``model`` and ``set_state``)
-    nq = unwrapped.model.nq
-    unwrapped.set_state(state[:nq], state[nq:])
+    unwrapped: Any = env.unwrapped
+    if hasattr(unwrapped, "model") and hasattr(unwrapped, "set_state"):  # a MujocoEnv
+        nq = unwrapped.model.nq
+        unwrapped.set_state(state[:nq], state[nq:])
+    elif _is_classic_control(env):
+        unwrapped.state = np.array(state, dtype=np.float64)
+    else:
+        raise TypeError(f"{type(unwrapped).__name__} has no state rlhp can restore")
 
 
 class FixedHorizon(gym.Wrapper):

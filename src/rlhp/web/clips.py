@@ -351,7 +351,7 @@ class ClipRenderer:
             if self._env is not None:
                 self._env.close()
 
-    def _mujoco_env(self) -> Any:
+    def _state_env(self) -> Any:
         if self._env is None and not self._env_failed and self.env_id:
             try:
                 self._env = self._make_env()
@@ -364,33 +364,49 @@ class ClipRenderer:
         from rlhp.presets import get_preset
 
         choose_gl_backend()
-        assert self.env_id is not None  # _mujoco_env asks only when it is known
+        assert self.env_id is not None  # _state_env asks only when it is known
         preset = get_preset(self.env_id)
         sized = preset.with_overrides(
             env_kwargs={**preset.env_kwargs, "width": self.size, "height": self.size}
         )
-        env = sized.make_env(render_mode="rgb_array")
+        try:
+            env = sized.make_env(render_mode="rgb_array")
+        except TypeError:  # classic control draws at its own size: frames are scaled instead
+            env = preset.make_env(render_mode="rgb_array")
         env.reset(seed=0)
-        self._dt = float(getattr(env.unwrapped, "dt", 0.0)) or None
+        # MuJoCo and Pendulum have dt; CartPole calls its time step tau.
+        unwrapped = env.unwrapped
+        self._dt = float(getattr(unwrapped, "dt", 0.0) or getattr(unwrapped, "tau", 0.0)) or None
         return env
 
     def render_frames(self, segment: Segment) -> tuple[list[np.ndarray], str, float | None]:
         """The frames of a segment's clip, the clip's kind and the time step between frames."""
         steps = frame_indices(len(segment), self.max_frames)
         if segment.states is not None:
-            env = self._mujoco_env()
+            env = self._state_env()
             if env is not None:
                 from rlhp.envs import set_physics_state
 
                 frames = []
                 for t in steps:
                     set_physics_state(env, segment.states[t])
-                    frames.append(np.asarray(env.render()))
+                    frames.append(self._sized(np.asarray(env.render())))
                 return frames, "render", self._dt
         pixels = pixel_frames(segment.obs)
         if pixels is not None:
             return [pixels[t] for t in steps], "pixels", None
         return plot_frames(segment.obs[steps], self.size), "plot", None
+
+    def _sized(self, frame: np.ndarray) -> np.ndarray:
+        """A frame whose longer side is the clip size (classic control draws 600×400)."""
+        h, w = frame.shape[:2]
+        if max(h, w) == self.size:
+            return frame
+        scale = self.size / max(h, w)
+        image = Image.fromarray(frame).resize(
+            (max(1, round(w * scale)), max(1, round(h * scale))), Image.Resampling.LANCZOS
+        )
+        return np.asarray(image)
 
     def _render(self, segment: Segment) -> Clip:
         frames, kind, dt = self.render_frames(segment)
