@@ -106,3 +106,71 @@ def test_scheduled_backups_keep_the_newest_two_and_the_cli(tmp_path: Path, capsy
     assert "not an rlhp run directory" in capsys.readouterr().err
     with pytest.raises(RlhpError, match="exists"):  # the copy is never replaced
         backup_store(run, tmp_path / "b.sqlite")
+
+
+def _tiny_run(run_dir: Path, labels: int = 20) -> None:
+    from rlhp.config import TrainConfig
+    from rlhp.training import train
+
+    cfg = TrainConfig(env_id="Pendulum-v1", steps=2_000, labels=labels, sync=True,
+                      progress=False, tensorboard=False, eval_every=100_000,
+                      final_eval_episodes=1, run_dir=str(run_dir))  # fmt: skip
+    cfg.fit.pretrain_epochs = 3
+    train(cfg)
+
+
+def test_export_then_import_round_trips_every_judgement_byte_for_byte(tmp_path: Path) -> None:
+    import zipfile
+
+    import numpy as np
+
+    from rlhp.store.transfer import export_labels, import_labels
+
+    source = tmp_path / "source"
+    _tiny_run(source)
+    first = export_labels(source, tmp_path / "a.rlhp.zip")
+    assert (first["format"], first["version"], first["labels"]) == ("rlhp-labels", 1, 20)
+    assert first["env_id"] == "Pendulum-v1"
+    import_labels(tmp_path / "a.rlhp.zip", tmp_path / "seeded")
+    export_labels(tmp_path / "seeded", tmp_path / "b.rlhp.zip")
+    with (
+        zipfile.ZipFile(tmp_path / "a.rlhp.zip") as a,
+        zipfile.ZipFile(tmp_path / "b.rlhp.zip") as b,
+    ):
+        assert a.read("judgements.jsonl") == b.read("judgements.jsonl")
+        names = sorted(n for n in a.namelist() if n.startswith("segments/"))
+        assert names == sorted(n for n in b.namelist() if n.startswith("segments/"))
+        assert len(names) == first["segments"] > 0
+        with np.load(a.open(names[0])) as x, np.load(b.open(names[0])) as y:
+            assert set(x.files) == set(y.files) >= {"obs", "actions", "true_rewards", "states"}
+            for key in x.files:
+                np.testing.assert_array_equal(x[key], y[key])
+    with Store(source, create=False) as s, Store(tmp_path / "seeded", create=False) as t:
+        assert [(la.id, la.segment_ids, la.judgement, la.labeller, la.created)
+                for la in s.labels()] == [
+            (la.id, la.segment_ids, la.judgement, la.labeller, la.created) for la in t.labels()
+        ]  # fmt: skip
+
+
+def test_a_run_trains_on_top_of_imported_labels(tmp_path: Path, capsys) -> None:
+    source = tmp_path / "source"
+    _tiny_run(source)
+    assert main(["export", str(source), "--out", str(tmp_path / "l.rlhp.zip")]) == 0
+    seeded = tmp_path / "seeded"
+    assert main(["import", str(tmp_path / "l.rlhp.zip"), "--run-dir", str(seeded)]) == 0
+    assert "seeded" in capsys.readouterr().out
+    # Importing twice, or into a run, is refused and changes nothing.
+    assert main(["import", str(tmp_path / "l.rlhp.zip"), "--run-dir", str(seeded)]) == 2
+    assert main(["import", str(tmp_path / "l.rlhp.zip"), "--run-dir", str(source)]) == 2
+    assert main(["train", "--env", "HalfCheetah-v5", "--run-dir", str(seeded)]) == 2
+    assert "imported labels of Pendulum-v1" in capsys.readouterr().err
+    with Store(source, create=False) as s:
+        imported = [(la.id, la.judgement) for la in s.labels()]
+    _tiny_run(seeded, labels=30)
+    with Store(seeded, create=False) as t:
+        labels = t.labels()
+        assert [(la.id, la.judgement) for la in labels[:20]] == imported
+        assert len(labels) == 30  # the budget counts the imported ones
+    (tmp_path / "junk.zip").write_bytes(b"not a zip")
+    assert main(["import", str(tmp_path / "junk.zip"), "--run-dir", str(tmp_path / "x")]) == 2
+    assert "not an rlhp labels export" in capsys.readouterr().err

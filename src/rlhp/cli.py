@@ -18,6 +18,7 @@ _SUBCOMMAND_MODULES = (
     "rlhp.video",
     "rlhp.inspection",
     "rlhp.store.backup",
+    "rlhp.store.transfer",
 )
 
 

@@ -48,6 +48,7 @@ from rlhp.schedule import LabelSchedule
 from rlhp.status import StatusLine
 from rlhp.store import Store
 from rlhp.store.backup import scheduled_backup
+from rlhp.store.transfer import seeded_env
 from rlhp.summary import build_summary
 from rlhp.teachers import Teacher, make_teacher
 
@@ -108,10 +109,14 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
         # Where the run is now (it may have been moved or copied since it was started).
         cfg.run_dir = str(rundir.root)
     elif rundir.is_run():
-        raise RlhpError(
-            f"{rundir.root} already holds a run; pass --resume to continue it or choose another "
-            "--run-dir"
-        )
+        seeded = seeded_env(rundir.root)  # `rlhp import` put labels there for a new run
+        if seeded is None:
+            raise RlhpError(
+                f"{rundir.root} already holds a run; pass --resume to continue it or choose "
+                "another --run-dir"
+            )
+        if seeded != cfg.env_id:
+            raise RlhpError(f"{rundir.root} holds imported labels of {seeded}, not {cfg.env_id}")
     preset = run_preset(cfg)
     resolve_device(cfg.device, preset)  # --device cuda without a GPU: refused here, not later
     if preset.segment_steps > preset.horizon:
@@ -395,7 +400,8 @@ def train(
         plan = plan_run(cfg, resume)
         if not lock.held:
             lock.acquire()
-            if not resume and rundir.is_run():  # another new run got here first
+            if not resume and rundir.is_run() and seeded_env(rundir.root) is None:
+                # another new run got here first
                 raise RlhpError(f"{rundir.root} already holds a run; choose another --run-dir")
         lock.announce()
         done = rundir.summary
