@@ -110,7 +110,7 @@ def export_labels(run_dir: str | Path, out: str | Path) -> dict[str, Any]:
             )
         zf.writestr("judgements.jsonl", "".join(line + "\n" for line in lines))
         for s in segments:
-            arrays = {
+            arrays: dict[str, Any] = {
                 "obs": _array(s["obs"]),
                 "actions": _array(s["actions"]),
                 "true_rewards": _array(s["true_rewards"]),
