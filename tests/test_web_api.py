@@ -409,6 +409,35 @@ def test_the_lease_starts_when_the_clips_are_ready(run_dir: Path) -> None:
         server.stop()
 
 
+def test_a_query_that_cannot_be_rendered_is_left_out_not_a_500(run_dir: Path) -> None:
+    """Issue 12: /api/next answered 500 for a segment that could not be rendered, and the page
+    asked for the same leased query again, for ever."""
+    server = start_server(run_dir)
+    broken = min(q.id for q in store_of(server).pending_queries())
+    render = server.query_clips
+
+    def fail_for_one(query):
+        if query.id == broken:
+            raise RuntimeError("the simulator refuses this state")
+        return render(query)
+
+    server.query_clips = fail_for_one
+    client = Client(server)
+    try:
+        seen = []
+        while True:
+            status, pair = client.next("ann")
+            if status == 204:
+                break
+            assert status == 200
+            seen.append(pair["query_id"])
+            assert client.label(pair["query_id"], "left", "ann")[0] == 200
+        assert broken not in seen and len(seen) == 2
+        assert client.next("bob")[0] == 204, "not leased to anyone else either"
+    finally:
+        server.stop()
+
+
 def test_status_answers_when_the_held_out_accuracy_is_nan(client: Client) -> None:
     """Issue 12: a reward model whose held-out accuracy is NaN (few labels, all "equal") made
     /api/status answer 500, so the page never showed its instructions."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sqlite3
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 
 import numpy as np
 
@@ -102,14 +102,19 @@ class QueryTable(StoreBase):
         )
 
     def lease_query(
-        self, labeller: str, lease_seconds: float, n_segments: int | None = None
+        self,
+        labeller: str,
+        lease_seconds: float,
+        n_segments: int | None = None,
+        exclude: Collection[int] = (),
     ) -> Query | None:
         """Lease the oldest pending query this labeller has not answered and nobody else holds.
 
         A query that wants ``k`` answers can be leased by up to ``k`` labellers at once. A lease
         that expires returns the query to the pool. A labeller who already holds a live lease gets
         that query back (a page reload does not grab a second one). With ``n_segments``, only
-        queries that show that many segments are leased (the page shows two).
+        queries that show that many segments are leased (the page shows two). Queries in
+        ``exclude`` are never leased (the page leaves out those it could not show).
         """
         now = time.time()
         shows = (
@@ -118,6 +123,10 @@ class QueryTable(StoreBase):
             else "AND (SELECT COUNT(*) FROM query_segments s WHERE s.query_id=q.id) = ? "
         )
         size: tuple[int, ...] = () if n_segments is None else (int(n_segments),)
+        skipped = sorted({int(q) for q in exclude})
+        if skipped:
+            shows += f"AND q.id NOT IN ({','.join('?' * len(skipped))}) "
+            size = (*size, *skipped)
         with self._write() as c:
             held = c.execute(
                 "SELECT q.* FROM leases l JOIN queries q ON q.id = l.query_id "
@@ -150,6 +159,13 @@ class QueryTable(StoreBase):
                     (row["id"], labeller, now + lease_seconds),
                 )
             return self._queries([row])[0]
+
+    def release_lease(self, query_id: int, labeller: str) -> None:
+        """Give a leased query back to the pool at once."""
+        with self._write() as c:
+            c.execute(
+                "DELETE FROM leases WHERE query_id=? AND labeller=?", (int(query_id), labeller)
+            )
 
     def renew_lease(self, query_id: int, labeller: str, lease_seconds: float) -> None:
         """Start a labeller's lease on a query again from now (once its clips are ready)."""

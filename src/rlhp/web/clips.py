@@ -387,11 +387,14 @@ class ClipRenderer:
             if env is not None:
                 from rlhp.envs import set_physics_state
 
-                frames = []
-                for t in steps:
-                    set_physics_state(env, segment.states[t])
-                    frames.append(self._sized(np.asarray(env.render())))
-                return frames, "render", self._dt
+                try:
+                    frames = []
+                    for t in steps:
+                        set_physics_state(env, segment.states[t])
+                        frames.append(self._sized(np.asarray(env.render())))
+                    return frames, "render", self._dt
+                except Exception:  # a state the simulator refuses: the plot still shows it
+                    log.exception("cannot replay segment %s; showing a plot", segment.id)
         pixels = pixel_frames(segment.obs)
         if pixels is not None:
             return [pixels[t] for t in steps], "pixels", None

@@ -210,6 +210,8 @@ class LabelServer:
         self._stopping = threading.Event()
         self._wake = threading.Event()
         self._policy_clip: Clip | None = None
+        # Queries whose clips could not be rendered: never leased again by this server.
+        self._unshowable: set[int] = set()
         self._policy_asked = 0.0
 
     # -- lifecycle ----------------------------------------------------------------------------
@@ -369,12 +371,25 @@ class LabelServer:
         }
 
     def next_query(self, labeller: str) -> dict[str, Any] | None:
-        """Lease the next query for ``labeller`` with its two clips, or ``None`` if there is none."""
-        query = self.store.lease_query(labeller, self.lease_seconds, n_segments=_PAGE_SEGMENTS)
-        self._wake.set()
-        if query is None:
-            return None
-        left, right = self.query_clips(query)
+        """Lease the next query for ``labeller`` with its two clips, or ``None`` if there is none.
+
+        A query whose clips cannot be rendered is given back and left out from then on (logged
+        once), and the next one is tried: the page never waits on a query it cannot show.
+        """
+        while True:
+            query = self.store.lease_query(
+                labeller, self.lease_seconds, n_segments=_PAGE_SEGMENTS, exclude=self._unshowable
+            )
+            self._wake.set()
+            if query is None:
+                return None
+            try:
+                left, right = self.query_clips(query)
+                break
+            except Exception:
+                log.exception("cannot render the clips of query %d; leaving it out", query.id)
+                self._unshowable.add(query.id)
+                self.store.release_lease(query.id, labeller)
         # The lease runs from when the clips are ready, not from before they were rendered.
         self.store.renew_lease(query.id, labeller, self.lease_seconds)
         return {
