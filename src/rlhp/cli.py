@@ -132,6 +132,18 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         help="sac: relabel the whole replay buffer with each new reward version (PEBBLE)",
     )
     p.add_argument(
+        "--clips-per-query",
+        type=int,
+        default=None,
+        help="segments per query, 2-6; above 2 the teacher ranks them (default 2)",
+    )
+    p.add_argument(
+        "--answers-per-query",
+        type=int,
+        default=None,
+        help="answers each query wants from different people (--teacher human; default 1)",
+    )
+    p.add_argument(
         "--reset-critic",
         action="store_true",
         help="with --relabel-replay: new critic weights at the first reward version (PEBBLE)",
@@ -193,6 +205,8 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         progress=not args.no_progress,
         relabel_replay=args.relabel_replay or None,
         reset_critic=args.reset_critic or None,
+        clips_per_query=args.clips_per_query,
+        answers_per_query=args.answers_per_query,
         pretrain_steps=args.pretrain_steps,
         learning_starts=args.learning_starts,
         schedule=args.schedule,

@@ -10,7 +10,7 @@ from typing import Any
 from rlhp.agents import ALGORITHMS as ALGOS
 from rlhp.errors import RlhpError
 from rlhp.selection import SELECTORS
-from rlhp.teachers import SIMULATED_TEACHERS
+from rlhp.teachers import RANKING_TEACHERS, SIMULATED_TEACHERS
 
 # Each list of names lives beside what it names; these are the CLI's views of them.
 SELECTIONS = tuple(SELECTORS)
@@ -112,6 +112,10 @@ class TrainConfig:
     # gives no size; the presets use -10, and 0 in Pong); None keeps the preset's.
     end_penalty: float | None = None
     label_rate_c: float | None = None
+    # Segments per query: 2 (the paper's pairs) up to 6, which the teacher ranks.
+    clips_per_query: int = 2
+    # Answers each query wants, from different people (--teacher human).
+    answers_per_query: int = 1
     # Paper §2.2.4: draw many more candidate pairs than queries and keep the most disputed.
     candidate_factor: int = 10
     pool_size: int = 2000
@@ -188,6 +192,21 @@ class TrainConfig:
             raise RlhpError(f"--label-window must be positive, got {self.label_window}")
         if self.device not in DEVICES:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
+        if not 2 <= self.clips_per_query <= 6:
+            raise RlhpError(f"--clips-per-query must be 2 to 6, got {self.clips_per_query}")
+        if self.clips_per_query > 2 and self.teacher not in RANKING_TEACHERS:
+            raise RlhpError(
+                f"--clips-per-query {self.clips_per_query}: --teacher {self.teacher} judges "
+                f"pairs only (the page's ranking view is not built yet); teachers that rank: "
+                f"{', '.join(RANKING_TEACHERS)}"
+            )
+        if self.answers_per_query < 1:
+            raise RlhpError(f"--answers-per-query must be positive, got {self.answers_per_query}")
+        if self.answers_per_query > 1 and self.teacher != "human":
+            raise RlhpError(
+                "--answers-per-query above 1 asks several people; a synthetic or scripted "
+                "teacher answers each query once (use --teacher human)"
+            )
         if self.round_every is not None and self.round_every < 1:
             raise RlhpError(f"--round-every must be positive, got {self.round_every}")
         if self.schedule not in SCHEDULES:

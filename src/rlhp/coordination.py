@@ -128,6 +128,8 @@ class SyncCoordinator(Coordinator):
             cfg.candidate_factor,
             cfg.pool_size,
             np.random.default_rng([cfg.seed, 2]),
+            cfg.clips_per_query,
+            cfg.answers_per_query,
         )
         self.asker = Asker(self.store, maker, self.schedule, cfg.labels, cfg.pool_size, teacher)
         self.host, self.port = host, port

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from rlhp.reward import RewardModel
-from rlhp.selection import RandomSelector, Selector, candidate_pairs, member_preferences, select
+from rlhp.selection import (
+    RandomSelector,
+    Selector,
+    candidate_groups,
+    group_scores,
+    member_preferences,
+    select,
+)
 from rlhp.store import Store
 from rlhp.teachers import Teacher
 
@@ -19,6 +26,9 @@ class QueryMaker:
         candidate_factor: candidates per query asked (paper: ~10×).
         pool_size: how many of the most recent segments pairs are drawn from.
         rng: the query maker's own random generator.
+        clips_per_query: segments per query; above 2 the teacher ranks them, and candidates
+            are scored by their pairs' mean disagreement.
+        answers_per_query: answers each query wants (from different labellers).
     """
 
     def __init__(
@@ -28,8 +38,12 @@ class QueryMaker:
         candidate_factor: int,
         pool_size: int,
         rng: np.random.Generator,
+        clips_per_query: int = 2,
+        answers_per_query: int = 1,
     ) -> None:
         self.store = store
+        self.clips_per_query = clips_per_query
+        self.answers_per_query = answers_per_query
         self.selector = selector
         self.candidate_factor = candidate_factor
         self.pool_size = pool_size
@@ -40,19 +54,30 @@ class QueryMaker:
         if n <= 0:
             return []
         pool = self.store.recent_segments(self.pool_size)
-        pairs = candidate_pairs(len(pool), n * self.candidate_factor, self.rng)
-        if len(pairs) == 0:
+        k = self.clips_per_query
+        candidates = candidate_groups(len(pool), n * self.candidate_factor, k, self.rng)
+        if len(candidates) == 0:
             return []
-        p_left = None
         selector = self.selector
+        member_returns = None
         if selector.needs_ensemble and model is not None and model.fits > 0:
-            p_left = member_preferences(model.member_returns(pool), pairs)
-        if selector.needs_ensemble and p_left is None:
+            member_returns = model.member_returns(pool)
+        elif selector.needs_ensemble:
             # No fitted ensemble yet (the first labels, from the random policy): ask at random.
             selector = RandomSelector()
-        chosen, scores = select(selector, pairs, p_left, n, self.rng)
-        groups = [(pool[i].id, pool[j].id) for i, j in pairs[chosen]]
-        return self.store.add_queries(groups, scores, selector.name, env_step)
+        if k == 2:  # the paper's pairs, exactly as before rankings existed
+            p_left = (
+                None if member_returns is None else member_preferences(member_returns, candidates)
+            )
+            chosen, scores = select(selector, candidates, p_left, n, self.rng)
+        else:
+            all_scores = group_scores(selector, candidates, member_returns, self.rng)
+            chosen = np.argsort(-all_scores, kind="stable")[:n]
+            scores = all_scores[chosen]
+        groups = [tuple(pool[i].id for i in group) for group in candidates[chosen]]
+        return self.store.add_queries(
+            groups, scores, selector.name, env_step, self.answers_per_query
+        )
 
 
 def answer_pending(store: Store, teacher: Teacher) -> int:

@@ -6,6 +6,8 @@ the ensemble members' probabilities ``P_k[σ¹ ≻ σ²]`` and keeps the top ``n
 
 from __future__ import annotations
 
+import itertools
+import math
 from typing import Protocol
 
 import numpy as np
@@ -93,6 +95,48 @@ def candidate_pairs(n_segments: int, n_pairs: int, rng: np.random.Generator) -> 
             seen.add(key)
             out.append((int(i), int(j)))
     return np.array(out, dtype=np.int64)
+
+
+def candidate_groups(
+    n_segments: int, n_groups: int, k: int, rng: np.random.Generator
+) -> np.ndarray:
+    """``n_groups`` random sets of ``k`` distinct segment indices, ``(M, k)``, no set twice (a set
+    is shown in the order drawn). For ``k = 2`` these are :func:`candidate_pairs`' pairs."""
+    if k == 2:
+        return candidate_pairs(n_segments, n_groups, rng)
+    if n_segments < k:
+        return np.zeros((0, k), dtype=np.int64)
+    total = math.comb(n_segments, k)
+    n_groups = min(n_groups, total)
+    seen: set[tuple[int, ...]] = set()
+    out: list[tuple[int, ...]] = []
+    while len(out) < n_groups:
+        group = tuple(int(i) for i in rng.choice(n_segments, k, replace=False))
+        key = tuple(sorted(group))
+        if key not in seen:
+            seen.add(key)
+            out.append(group)
+    return np.array(out, dtype=np.int64)
+
+
+def group_pairs(k: int) -> np.ndarray:
+    """The ``k (k − 1) / 2`` position pairs ``(i, j), i < j`` inside a group of ``k``."""
+    return np.array(list(itertools.combinations(range(k), 2)), dtype=np.int64)
+
+
+def group_scores(
+    selector: Selector,
+    groups: np.ndarray,
+    member_returns: np.ndarray | None,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """A score per candidate group: the mean of its pairs' scores (for a ranking of ``k``
+    clips, how much the members disagree about the order of its pairs, on average)."""
+    within = group_pairs(groups.shape[1])
+    pairs = groups[:, within].reshape(-1, 2)  # every pair inside every group
+    p_left = None if member_returns is None else member_preferences(member_returns, pairs)
+    scores = selector.scores(p_left, len(pairs), rng)
+    return scores.reshape(len(groups), len(within)).mean(axis=1)
 
 
 def select(

@@ -154,6 +154,10 @@ SIMULATED_TEACHERS: dict[str, dict[str, float]] = {
     "equal": {"equal_threshold": 0.1},
     "myopic": {"gamma": 0.9},
 }
+# The simulated teachers that rank more than two segments: those without answer noise.
+RANKING_TEACHERS = tuple(
+    name for name, noise in SIMULATED_TEACHERS.items() if set(noise) <= {"gamma"}
+)
 
 
 class TeacherError(RlhpError):

@@ -116,7 +116,13 @@ def _labeller(
     follower = ModelFollower(store, new_model(cfg, preset), rundir.models)
     rng = np.random.default_rng([cfg.seed, 2, int(time.time())])
     maker = QueryMaker(
-        store, make_selector(cfg.selection), cfg.candidate_factor, cfg.pool_size, rng
+        store,
+        make_selector(cfg.selection),
+        cfg.candidate_factor,
+        cfg.pool_size,
+        rng,
+        cfg.clips_per_query,
+        cfg.answers_per_query,
     )
     teacher = None
     if cfg.teacher != "human":
