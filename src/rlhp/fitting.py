@@ -9,11 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from rlhp.reward import PreferenceData, RewardModel
+from rlhp.reliability import LabellerReliability, labeller_reliability
+from rlhp.reward import PairTarget, PreferenceData, RewardModel
 from rlhp.segments import Segment
 from rlhp.store import Store
 
 log = logging.getLogger(__name__)
+
+# Held-out answers each labeller needs before error rates are estimated on held-out answers only.
+MIN_HELD_OUT_ANSWERS = 10
 
 
 class RewardFitter:
@@ -37,6 +41,7 @@ class RewardFitter:
         val_fraction: float,
         window: int | None = None,
         norm_segments: int = 500,
+        base_error_rate: float = 0.1,
     ) -> None:
         self.store = store
         self.model = model
@@ -44,12 +49,17 @@ class RewardFitter:
         self.val_fraction = val_fraction
         self.window = window
         self.norm_segments = norm_segments
-        self._pairs: list[tuple[Segment, Segment, float, int]] = []
+        # The paper's ε for every answer; with several labellers, the prior mean of each one's.
+        self.base_error_rate = base_error_rate
+        self._pairs: list[PairTarget] = []
         self._pair_label: list[int] = []  # for each pair, the index of its label (0, 1, ...)
         self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
         self._labelled_ids: set[int] = set()  # every segment a label was given on
         self._last_label = 0
         self.rejected_fits = 0  # fits not published because their loss or weights were not finite
+        # With several labellers: each one's standing after the last fit, and error rates.
+        self.reliability: list[LabellerReliability] = []
+        self.error_rates: dict[str, float] = {}
 
     def dataset(self) -> PreferenceData | None:
         """All labels so far, or the most recent ``window`` (new ones are read incrementally);
@@ -65,7 +75,7 @@ class RewardFitter:
                 # Each label enters as the pairs it orders, (σ_i, σ_j, μ_i) for i < j (paper
                 # §2.2.3); "incomparable" orders none. A two-clip label is one (left, right, μ).
                 for i, j, mu in lab.judgement.pairs():
-                    self._pairs.append((shown[i], shown[j], mu, lab.query_id))
+                    self._pairs.append((shown[i], shown[j], mu, lab.query_id, lab.labeller))
                     self._pair_label.append(self._n_labels)
                 self._n_labels += 1
             self._last_label = new[-1].id
@@ -89,6 +99,23 @@ class RewardFitter:
         """Whether the store holds labels this fitter has not fitted on yet."""
         return self.n_labels < self.store.count_labels()
 
+    def _estimate_reliability(self, data: PreferenceData) -> None:
+        """Each labeller's error rate against the model just fitted (:mod:`rlhp.reliability`)."""
+        assert data.labeller is not None
+        idx = _decided(data)
+        # Judged on answers the model was not fitted on, where every labeller has enough: on
+        # its own training answers the model has learned part of a random labeller's noise.
+        held_out = idx[data.is_val[idx]]
+        per_labeller = np.bincount(data.labeller[held_out], minlength=len(data.labellers))
+        if per_labeller.min() >= MIN_HELD_OUT_ANSWERS:
+            idx = held_out
+        p_left = self.model.left_probabilities(data, idx)
+        p_answer = np.where(data.mu_left[idx] > 0.5, p_left, 1.0 - p_left)
+        self.reliability = labeller_reliability(
+            data.labellers, p_answer, data.labeller[idx], self.base_error_rate
+        )
+        self.error_rates = {r.labeller: r.error_rate for r in self.reliability}
+
     def labelled_segment_ids(self) -> set[int]:
         return set(self._labelled_ids)
 
@@ -102,6 +129,11 @@ class RewardFitter:
         data = self.dataset()
         if data is None:
             return None
+        several = len(data.labellers) > 1
+        if several and self.error_rates:  # each labeller's ε from the previous fit
+            base = self.base_error_rate
+            rates = np.array([self.error_rates.get(n, base) for n in data.labellers])
+            data.error_rate = rates[data.labeller].astype(np.float32)
         before = copy.deepcopy(self.model.state())
         result = self.model.fit(data, epochs, max_steps)
         recent = self.store.recent_segments(self.norm_segments)
@@ -119,7 +151,9 @@ class RewardFitter:
                 result.train_loss,
             )
             return None
-        metrics = {
+        if several:
+            self._estimate_reliability(data)
+        metrics: dict[str, float] = {
             "train_loss": result.train_loss,
             "val_loss": result.val_loss,
             "val_accuracy": result.val_accuracy,
@@ -129,8 +163,15 @@ class RewardFitter:
         }
         path = self.models_dir / f"reward-v{self.model.fits:05d}.pt"
         self.model.save(path)
-        version = self.store.add_model_version(str(path.name), self.n_labels, metrics)
+        stored: dict[str, object] = dict(metrics)
+        if several:  # who gave the labels, and how far each is trusted (the page shows it)
+            stored["labellers"] = [r.to_json() for r in self.reliability]
+        version = self.store.add_model_version(str(path.name), self.n_labels, stored)
         return {"version": version, **metrics}
+
+
+def _decided(data: PreferenceData) -> np.ndarray:
+    return np.flatnonzero(data.mu_left != 0.5)
 
 
 def reward_true_correlation(model: RewardModel, segments: list[Segment]) -> float:

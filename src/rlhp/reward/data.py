@@ -11,7 +11,8 @@ from rlhp.segments import Segment
 
 # One pairwise target: (segment σ¹, segment σ², μ₁ = P[σ¹ ≻ σ²] in the answer, query id).
 # Paper §2.2.3: μ is a distribution over {1, 2}; "equal" is μ = (½, ½).
-PairTarget = tuple[Segment, Segment, float, int]
+# (left, right, μ_left, query id[, labeller]): one pair a judgement orders.
+PairTarget = tuple[Segment, Segment, float, int] | tuple[Segment, Segment, float, int, str]
 
 # Up to this many bytes of observations, the distinct segments are stacked into one array
 # (fancy indexing is fastest); beyond, minibatches are gathered segment by segment, so that
@@ -54,6 +55,11 @@ class PreferenceData:
     true_left: np.ndarray
     true_right: np.ndarray
     is_val: np.ndarray
+    # Who gave each target (an index into ``labellers``), and each target's random-answer
+    # probability where labellers have their own (None: the config's one ε for all).
+    labeller: np.ndarray | None = None
+    labellers: tuple[str, ...] = ()
+    error_rate: np.ndarray | None = None
 
     @classmethod
     def build(cls, pairs: Sequence[PairTarget], val_fraction: float) -> PreferenceData:
@@ -78,6 +84,9 @@ class PreferenceData:
         left = np.array([index(p[0]) for p in pairs], dtype=np.int64)
         right = np.array([index(p[1]) for p in pairs], dtype=np.int64)
         qid = np.array([p[3] for p in pairs], dtype=np.uint64)
+        names = tuple(dict.fromkeys(str(p[4]) if len(p) > 4 else "" for p in pairs))
+        code = {name: k for k, name in enumerate(names)}
+        who = np.array([code[str(p[4]) if len(p) > 4 else ""] for p in pairs], dtype=np.int64)
         # A multiplicative hash of the query id, uniform in [0, 1).
         u = ((qid * np.uint64(2654435761)) % np.uint64(2**32)).astype(np.float64) / 2**32
         return cls(
@@ -89,6 +98,8 @@ class PreferenceData:
             true_left=np.array([p[0].true_return for p in pairs], dtype=np.float32),
             true_right=np.array([p[1].true_return for p in pairs], dtype=np.float32),
             is_val=u < val_fraction,
+            labeller=who,
+            labellers=names,
         )
 
     def side(self, idx: np.ndarray, right: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ def preference_loss(
     returns_left: torch.Tensor,
     returns_right: torch.Tensor,
     mu_left: torch.Tensor,
-    random_answer_prob: float,
+    random_answer_prob: float | torch.Tensor,
 ) -> torch.Tensor:
     """Bradley–Terry cross-entropy with a chance that the teacher answered at random.
 
@@ -20,10 +20,15 @@ def preference_loss(
     ``−(μ₁ log P̂[σ¹ ≻ σ²] + μ₂ log P̂[σ² ≻ σ¹])`` averaged over pairs (paper §2.2.3; ε = 0.1).
     Inputs may carry a leading member dimension; the mean is over everything. A judgement over
     more than two segments enters as the pairs it orders (:meth:`rlhp.feedback.Judgement.pairs`).
+    ``random_answer_prob`` may be a tensor shaped like the returns: each target's own ε.
     """
     z = returns_left - returns_right
     eps = random_answer_prob
-    if eps > 0:
+    if isinstance(eps, torch.Tensor):  # one ε per target (a labeller's own error rate)
+        eps = eps.clamp(1e-6, 1 - 1e-6)
+        log_p_left = torch.logaddexp(torch.log1p(-eps) + F.logsigmoid(z), torch.log(eps / 2))
+        log_p_right = torch.logaddexp(torch.log1p(-eps) + F.logsigmoid(-z), torch.log(eps / 2))
+    elif eps > 0:
         log_half_eps = math.log(eps / 2)
         log_p_left = torch.logaddexp(math.log1p(-eps) + F.logsigmoid(z), torch.tensor(log_half_eps))
         log_p_right = torch.logaddexp(

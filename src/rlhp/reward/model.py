@@ -68,6 +68,10 @@ class RewardModel(ABC):
         """Fit on pairwise targets; ``epochs`` passes or ``max_steps`` minibatches."""
 
     @abstractmethod
+    def left_probabilities(self, data: PreferenceData, idx: np.ndarray) -> np.ndarray:
+        """The model's ``P[left ≻ right]`` of targets ``idx`` (no random-answer term)."""
+
+    @abstractmethod
     def accuracy(self, data: PreferenceData, idx: np.ndarray | None = None) -> float:
         """Share of strict targets in ``idx`` the ensemble-mean r̂ agrees with."""
 
@@ -298,7 +302,10 @@ class EnsembleRewardModel(_EnsembleState):
             tr = torch.as_tensor(data.true_right[idx], device=self.device)
             return 0.5 * (F.mse_loss(rl, tl.expand_as(rl)) + F.mse_loss(rr, tr.expand_as(rr)))
         mu = torch.as_tensor(data.mu_left[idx], device=self.device)
-        return preference_loss(rl, rr, mu.expand_as(rl), self.cfg.random_answer_prob)
+        eps: float | torch.Tensor = self.cfg.random_answer_prob
+        if data.error_rate is not None:  # each labeller's own (rlhp.reliability)
+            eps = torch.as_tensor(data.error_rate[idx], device=self.device).expand_as(rl)
+        return preference_loss(rl, rr, mu.expand_as(rl), eps)
 
     def _set_input_stats(self, data: PreferenceData) -> None:
         if not self.encoder.standardize:  # frames: scaled to [0, 1] by the encoder only
@@ -380,22 +387,33 @@ class EnsembleRewardModel(_EnsembleState):
         return n if n * per_pair <= CHUNK_FLOATS else max(1, CHUNK_FLOATS // per_pair)
 
     @torch.no_grad()
-    def accuracy(self, data: PreferenceData, idx: np.ndarray | None = None) -> float:
-        idx = np.arange(len(data)) if idx is None else idx
-        idx = idx[data.mu_left[idx] != 0.5]
-        if len(idx) == 0:
-            return float("nan")
+    def _member_diffs(self, data: PreferenceData, idx: np.ndarray) -> torch.Tensor:
+        """Each member's raw return difference left − right of targets ``idx``: ``(k, n)``."""
         self.net.eval()
         step = self._pairs_per_pass(data, len(idx))
-        scale = (self.reward_std / self.out_std)[:, None]
         diffs = []
         for i in range(0, len(idx), step):
             part = idx[i : i + step]
             rl = self._returns(*data.side(part, right=False), False)
             rr = self._returns(*data.side(part, right=True), False)
-            diffs.append(((rl - rr) * scale).mean(0).cpu().numpy())
-        diff = np.concatenate(diffs)
+            diffs.append(rl - rr)
+        return torch.cat(diffs, dim=1)
+
+    def accuracy(self, data: PreferenceData, idx: np.ndarray | None = None) -> float:
+        idx = np.arange(len(data)) if idx is None else idx
+        idx = idx[data.mu_left[idx] != 0.5]
+        if len(idx) == 0:
+            return float("nan")
+        scale = (self.reward_std / self.out_std)[:, None]
+        diff = (self._member_diffs(data, idx) * scale).mean(0).cpu().numpy()
         return float(np.mean((diff > 0) == (data.mu_left[idx] > 0.5)))
+
+    def left_probabilities(self, data: PreferenceData, idx: np.ndarray) -> np.ndarray:
+        """The ensemble's ``P[left ≻ right]`` of targets ``idx``, as the likelihood has it
+        without its random-answer term (the mean of the members' σ(R̂ˡ − R̂ʳ))."""
+        if len(idx) == 0:
+            return np.zeros(0)
+        return torch.sigmoid(self._member_diffs(data, idx)).mean(0).cpu().numpy()
 
     @torch.no_grad()
     def update_normalization(self, obs: np.ndarray, actions: np.ndarray) -> None:

@@ -93,7 +93,7 @@ class SegmentTable(StoreBase):
 
     # -- reward-model versions ----------------------------------------------------------------
 
-    def add_model_version(self, path: str, n_labels: int, metrics: dict[str, float]) -> int:
+    def add_model_version(self, path: str, n_labels: int, metrics: dict[str, Any]) -> int:
         with self._write() as c:
             cur = c.execute(
                 "INSERT INTO models(path, n_labels, metrics, created) VALUES (?, ?, ?, ?)",

@@ -1,0 +1,90 @@
+"""Many labellers (issue 12): each one's error rate estimated and used in the likelihood."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rlhp.config import RewardFitConfig
+from rlhp.feedback import Judgement
+from rlhp.fitting import RewardFitter
+from rlhp.presets import get_preset
+from rlhp.reliability import estimate_error_rates, labeller_reliability
+from rlhp.reward import make_reward_model
+from rlhp.reward.losses import preference_loss
+from rlhp.store import Store
+from segment_helpers import step_segment
+
+
+def _answers(rng, p_true, error_rate):
+    """A labeller who answers at random with probability ``error_rate``, else as p_true says."""
+    random = rng.random(len(p_true)) < error_rate
+    follows = rng.random(len(p_true)) < p_true
+    coin = rng.random(len(p_true)) < 0.5
+    return np.where(random, coin, follows)  # True: "left"
+
+
+def test_em_recovers_a_random_labellers_error_rate_on_synthetic_data():
+    rng = np.random.default_rng(0)
+    n = 600
+    diff = rng.normal(0, 3, size=n)  # true return differences of the pairs shown
+    p_true = 1 / (1 + np.exp(-diff))
+    truth = {"ann": 0.1, "bob": 0.1, "eve": 1.0}  # eve answers at random
+    p_answer, who = [], []
+    for k, eps in enumerate(truth.values()):
+        left = _answers(rng, p_true, eps)
+        p_answer.append(np.where(left, p_true, 1 - p_true))
+        who.append(np.full(n, k))
+    p_answer, who = np.concatenate(p_answer), np.concatenate(who)
+    est = estimate_error_rates(p_answer, who, 3)
+    assert est[0] == pytest.approx(0.1, abs=0.06) and est[1] == pytest.approx(0.1, abs=0.06)
+    assert est[2] > 0.85
+    rel = labeller_reliability(list(truth), p_answer, who)
+    assert [r.labeller for r in rel] == ["ann", "bob", "eve"]
+    assert rel[2].agreement == pytest.approx(0.5, abs=0.06) and rel[0].agreement > 0.75
+    assert rel[0].answers == n
+
+
+def test_one_error_rate_per_target_is_the_papers_loss_when_all_are_equal():
+    rng = np.random.default_rng(1)
+    rl, rr = torch.tensor(rng.normal(size=50)), torch.tensor(rng.normal(size=50))
+    mu = torch.tensor(rng.integers(0, 2, 50).astype(float))
+    scalar = preference_loss(rl, rr, mu, 0.1)
+    per_target = preference_loss(rl, rr, mu, torch.full((50,), 0.1, dtype=torch.float64))
+    assert float(per_target) == pytest.approx(float(scalar), rel=1e-6)
+    # At ε → 1 an answer says nothing: the loss no longer depends on r̂.
+    rl.requires_grad_(True)
+    preference_loss(rl, rr, mu, torch.full((50,), 0.999999, dtype=torch.float64)).backward()
+    assert rl.grad is not None and float(rl.grad.abs().max()) < 1e-5
+
+
+def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
+    env = get_preset("Pendulum-v1").make_env()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    segments = [step_segment(env, 20, env_step=20 * k) for k in range(60)]
+    env.close()
+    rng = np.random.default_rng(2)
+    with Store(tmp_path) as store:
+        ids = store.add_segments(segments)
+        by_id = dict(zip(ids, segments, strict=True))
+        pairs = [tuple(rng.choice(ids, 2, replace=False)) for _ in range(300)]
+        queries = store.add_queries(pairs, None, "random", 0)
+        for q, (a, b) in zip(queries, pairs, strict=True):
+            left_better = by_id[a].true_return > by_id[b].true_return
+            name = ("ann", "bob", "eve")[q % 3]
+            if name == "eve":
+                left_better = rng.random() < 0.5
+            store.add_label(q, Judgement.from_answer("left" if left_better else "right"), name)
+        model = make_reward_model(env.observation_space, env.action_space, RewardFitConfig())
+        fitter = RewardFitter(store, model, tmp_path / "models", 0.4)
+        (tmp_path / "models").mkdir()
+        fitter.fit_and_publish(epochs=40, max_steps=400)
+        fitter.fit_and_publish(epochs=40, max_steps=400)  # now with each labeller's own ε
+        rates = fitter.error_rates
+        # The model, fitted on everyone, is not sharp enough to put eve at 1 (EM on the true
+        # probabilities does, above); she stands out by several times the others' rate.
+        assert rates["eve"] > 0.3 and rates["eve"] > 4 * max(rates["ann"], rates["bob"])
+        stored = store.latest_model()["metrics"]["labellers"]
+        assert {r["labeller"] for r in stored} == {"ann", "bob", "eve"}
