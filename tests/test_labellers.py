@@ -88,3 +88,9 @@ def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
         assert rates["eve"] > 0.3 and rates["eve"] > 4 * max(rates["ann"], rates["bob"])
         stored = store.latest_model()["metrics"]["labellers"]
         assert {r["labeller"] for r in stored} == {"ann", "bob", "eve"}
+        from rlhp.inspection import labeller_table
+
+        table = {r["labeller"]: r for r in labeller_table(store, store.latest_model())}
+        assert table["eve"]["labels"] == 100 and table["eve"]["error_rate"] == pytest.approx(
+            rates["eve"], abs=1e-3
+        )

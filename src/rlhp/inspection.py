@@ -130,6 +130,9 @@ class RunStatus:
     reward_version: int | None = None
     reward_version_labels: int | None = None
     reward_val_accuracy: float | None = None
+    # Per labeller: labels given and, with several labellers, the newest reward version's
+    # agreement with them and their estimated error rate (rlhp.reliability).
+    labellers: list[dict[str, Any]] = field(default_factory=list)
     evaluations: list[dict[str, float]] = field(default_factory=list)
     checkpoints: list[int] = field(default_factory=list)
     steps_per_second: float | None = None
@@ -151,6 +154,19 @@ def _last_evaluations(path: Path, n: int) -> list[dict[str, float]]:
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     return [{k: float(v) for k, v in row.items() if v not in (None, "")} for row in rows[-n:]]
+
+
+def labeller_table(store: Any, latest: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """Each labeller's labels, and their reliability as the newest reward version measured it."""
+    measured = {}
+    if latest is not None:
+        measured = {r["labeller"]: r for r in latest["metrics"].get("labellers", [])}
+    rows = []
+    for name, n in store.labels_per_labeller().items():
+        m = measured.get(name, {})
+        rows.append({"labeller": name, "labels": n, "agreement": m.get("agreement"),
+                     "error_rate": m.get("error_rate")})  # fmt: skip
+    return rows
 
 
 def _step_rate(store: Any) -> tuple[float | None, float | None]:
@@ -232,6 +248,7 @@ def run_status(run_dir: str | Path, now: float | None = None) -> RunStatus:
                 accuracy = latest["metrics"].get("val_accuracy")
                 if accuracy is not None and math.isfinite(accuracy):
                     status.reward_val_accuracy = float(accuracy)
+            status.labellers = labeller_table(store, latest)
             for name in WORKER_NAMES:
                 beat = board.heartbeat(name)
                 if beat is not None:
@@ -310,6 +327,15 @@ def format_status(s: RunStatus) -> str:
                 f"reward       version {s.reward_version} (fit on {s.reward_version_labels} "
                 f"labels){held_out}"
             )
+        if len(s.labellers) > 1:
+            lines.append("labellers    name            labels   agreement   error rate")
+            for row in s.labellers:
+                agree, err = row["agreement"], row["error_rate"]
+                lines.append(
+                    f"{'':13}{row['labeller'][:14]:<14} {row['labels']:>7}   "
+                    f"{'—' if agree is None else f'{agree:.2f}':>9}   "
+                    f"{'—' if err is None else f'{err:.2f}':>10}"
+                )
         if s.worker_heartbeat_seconds:
             beats = ", ".join(
                 f"{name} {_duration(age)} ago" for name, age in s.worker_heartbeat_seconds.items()

@@ -139,6 +139,13 @@ class LabelTable(QueryTable):
     def count_labels(self) -> int:
         return int(self._read("SELECT COUNT(*) AS n FROM labels")[0]["n"])
 
+    def labels_per_labeller(self) -> dict[str, int]:
+        """How many labels each labeller has given, most first."""
+        rows = self._read(
+            "SELECT labeller, COUNT(*) AS n FROM labels GROUP BY labeller ORDER BY n DESC, labeller"
+        )
+        return {str(r["labeller"]): int(r["n"]) for r in rows}
+
     def count_labels_by(self, labeller: str) -> int:
         """How many labels ``labeller`` has given."""
         rows = self._read("SELECT COUNT(*) AS n FROM labels WHERE labeller=?", (labeller,))

@@ -111,6 +111,20 @@ _SCHEMAS: dict[str, Any] = {
             "policy_clip": {"allOf": [{"$ref": "#/components/schemas/Clip"}], "nullable": True},
             "instructions": {"type": "string"},
             "lease_seconds": {"type": "number"},
+            "labellers": {
+                "type": "array",
+                "description": "Each labeller's labels and, with several labellers, the newest "
+                "reward version's agreement with them and their estimated error rate.",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "labeller": {"type": "string"},
+                        "labels": {"type": "integer"},
+                        "agreement": {"type": "number", "nullable": True},
+                        "error_rate": {"type": "number", "nullable": True},
+                    },
+                },
+            },
         },
     },
 }

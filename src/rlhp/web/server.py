@@ -37,6 +37,7 @@ from urllib.parse import parse_qs, quote, urlsplit
 
 from rlhp.errors import RlhpError
 from rlhp.feedback import TWO_CLIP_ANSWERS, Judgement
+from rlhp.inspection import labeller_table
 from rlhp.progress import Board
 from rlhp.store import (
     AlreadyAnswered,
@@ -368,6 +369,7 @@ class LabelServer:
             "policy_clip": None if clip is None else clip.to_json(),
             "instructions": self.instructions(),
             "lease_seconds": self.lease_seconds,
+            "labellers": labeller_table(self.store, model),
         }
 
     def next_query(self, labeller: str) -> dict[str, Any] | None:
