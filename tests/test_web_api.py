@@ -652,3 +652,41 @@ def test_rlhp_label_serves_a_run_and_prints_its_url(run_dir: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+def test_an_invitation_decides_who_labels_whatever_name_is_sent(run_dir: Path, capsys) -> None:
+    """Issue 12: the labeller's name was whatever the client sent; an invitation's token now
+    maps to one name on the server."""
+    assert main(["invite", str(run_dir), "ann", "--port", "8000"]) == 0
+    link = capsys.readouterr().out
+    ann_token = re.search(r"token=([\w-]+)", link).group(1)
+    assert ann_token not in (run_dir / "invitations.json").read_text(), "only its hash is kept"
+    server = start_server(run_dir)
+    client = Client(server)
+    as_ann = {"X-Rlhp-Token": ann_token}
+    try:
+        status, _, body = client.request("GET", "/api/next?labeller=mallory", headers=as_ann,
+                                         token=False)  # fmt: skip
+        assert status == 200
+        qid = json.loads(body)["query_id"]
+        # Mallory's name in the answer does not make it hers.
+        status, reply = client.label(qid, "left", "mallory", headers=as_ann, token=False)
+        assert status == 200 and reply["labeller"] == "ann"
+        status, _, body = client.request("GET", "/api/status", headers=as_ann, token=False)
+        assert json.loads(body)["you"] == "ann" and json.loads(body)["your_labels"] == 1
+        # An invitation made while the server runs works at once; a made-up token does not.
+        assert main(["invite", str(run_dir), "bob"]) == 0
+        bob_token = re.search(r"token=([\w-]+)", capsys.readouterr().out).group(1)
+        status, _, body = client.request(
+            "GET", "/api/status", headers={"X-Rlhp-Token": bob_token}, token=False
+        )
+        assert json.loads(body)["you"] == "bob"
+        bad = client.request("GET", "/api/status", headers={"X-Rlhp-Token": "x" * 32}, token=False)
+        assert bad[0] == 401
+        # The run's own token still lets a person type a name.
+        assert json.loads(client.get("/api/status")[2])["you"] is None
+        with store_of(server) as store:
+            assert store.labels_per_labeller() == {"ann": 1}
+    finally:
+        server.stop()
+    assert main(["invite", str(run_dir), "no/slash"]) == 2

@@ -19,6 +19,7 @@ _SUBCOMMAND_MODULES = (
     "rlhp.inspection",
     "rlhp.store.backup",
     "rlhp.store.transfer",
+    "rlhp.web.invitations",
 )
 
 

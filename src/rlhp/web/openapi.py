@@ -111,6 +111,12 @@ _SCHEMAS: dict[str, Any] = {
             "policy_clip": {"allOf": [{"$ref": "#/components/schemas/Clip"}], "nullable": True},
             "instructions": {"type": "string"},
             "lease_seconds": {"type": "number"},
+            "you": {
+                "type": "string",
+                "nullable": True,
+                "description": "The invited labeller this request's token belongs to (null for "
+                "the run's own token, with which the page sends a typed name).",
+            },
             "labellers": {
                 "type": "array",
                 "description": "Each labeller's labels and, with several labellers, the newest "

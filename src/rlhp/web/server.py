@@ -49,6 +49,7 @@ from rlhp.store import (
     UnknownQuery,
 )
 from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
+from rlhp.web.invitations import Invitations
 
 log = logging.getLogger(__name__)
 
@@ -211,6 +212,7 @@ class LabelServer:
         self._stopping = threading.Event()
         self._wake = threading.Event()
         self._policy_clip: Clip | None = None
+        self.invitations = Invitations(self.run_dir)
         # Queries whose clips could not be rendered: never leased again by this server.
         self._unshowable: set[int] = set()
         self._policy_asked = 0.0
@@ -500,7 +502,8 @@ class _Handler(BaseHTTPRequestHandler):
         parts = urlsplit(self.path)
         path = parts.path
         query = parse_qs(parts.query, keep_blank_values=True)
-        self._authorise(query)
+        # None: the run's token (the page asks for a name); a name: an invitation's labeller.
+        self._invited = self._authorise(query)
         if path.startswith("/clips/"):
             allowed: tuple[str, ...] = ("GET",)
         elif path.startswith("/static/"):
@@ -522,12 +525,13 @@ class _Handler(BaseHTTPRequestHandler):
 
             return _Response.json(200, openapi_spec())
         if path == "/api/status":
-            labeller = self._one(query, "labeller")
+            labeller = self._invited or self._one(query, "labeller")
             if labeller is not None:
                 _check_labeller(labeller)
-            return _Response.json(200, self.app.status(labeller))
+            return _Response.json(200, {**self.app.status(labeller), "you": self._invited})
         if path == "/api/next":
-            labeller = _check_labeller(self._one(query, "labeller"))
+            # An invitation decides who labels, whatever name the page sends.
+            labeller = self._invited or _check_labeller(self._one(query, "labeller"))
             found = self.app.next_query(labeller)
             if found is None:
                 return _Response(204, headers={"Cache-Control": "no-store"})
@@ -545,7 +549,9 @@ class _Handler(BaseHTTPRequestHandler):
         # Cookies are shared between the ports of a host: one name per server.
         return f"rlhp_token_{self.app.port}"
 
-    def _authorise(self, query: dict[str, list[str]]) -> None:
+    def _authorise(self, query: dict[str, list[str]]) -> str | None:
+        """Check the request's token: ``None`` for the run's own, the labeller's name for an
+        invitation's (:mod:`rlhp.web.invitations`); 401 for anything else."""
         offered = [self.headers.get(TOKEN_HEADER)]
         offered.extend(query.get("token", []))
         cookie = self.headers.get("Cookie", "")
@@ -556,7 +562,11 @@ class _Handler(BaseHTTPRequestHandler):
         expected = self.app.token.encode()
         for candidate in offered:
             if candidate and hmac.compare_digest(candidate.encode("utf-8", "replace"), expected):
-                return
+                return None
+        for candidate in offered:
+            invited = self.app.invitations.labeller(candidate) if candidate else None
+            if invited is not None:
+                return invited
         raise _HttpError(401, "a valid access token is needed (open the URL the run printed)")
 
     # -- pages and files ----------------------------------------------------------------------
@@ -614,6 +624,7 @@ class _Handler(BaseHTTPRequestHandler):
             # Also what keeps other sites' forms from posting answers with the cookie.
             raise _HttpError(415, "send the answer as application/json")
         query_id, judgement, labeller = _parse_label(body)
+        labeller = self._invited or labeller
         try:
             label = self.app.store.add_label(query_id, judgement, labeller, require_lease=True)
         except LabelRejected as exc:

@@ -211,6 +211,14 @@ async function refreshStatus() {
   } catch (err) {
     return;
   }
+  if (status.you) {
+    // An invitation link: the server knows who this is, the name is not ours to change.
+    const input = $("labeller");
+    input.value = status.you;
+    input.readOnly = true;
+    input.title = "set by your invitation link";
+    state.labeller = status.you;
+  }
   $("instructions").textContent = status.instructions;
   text("labels", status.labels);
   text("labels-due", status.labels_due);

@@ -1,0 +1,117 @@
+"""Invitations: a link per labeller whose token says who they are (``rlhp invite``).
+
+The run's own token opens the page for whoever has it, and they type their name. An invitation
+token opens it for one named labeller: the server, not the client, then decides whose answer a
+label is, so nobody with a link can label as someone else. Invitations live in
+``RUN_DIR/invitations.json`` as SHA-256 hashes of their tokens (the tokens themselves are only
+printed once); a running server picks up new ones at its next request.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import hmac
+import json
+import re
+import secrets
+import threading
+import time
+from pathlib import Path
+
+from rlhp.durable import atomic_write_text
+from rlhp.errors import RlhpError
+
+FILE = "invitations.json"
+VERSION = 1
+# A labeller's name as the page accepts it (rlhp.web.server.LABELLER_PATTERN).
+NAME = re.compile(r"^[A-Za-z0-9_.@+ -]{1,64}$")
+
+
+def _digest(token: str) -> str:
+    return hashlib.sha256(token.encode("utf-8", "replace")).hexdigest()
+
+
+def invite(run_dir: str | Path, name: str) -> str:
+    """A new invitation token for ``name`` (printed once; only its hash is kept)."""
+    name = name.strip()
+    if not NAME.match(name):
+        raise RlhpError(
+            f"invalid labeller name {name!r}: 1-64 letters, digits, space and _ . @ + -"
+        )
+    path = Path(run_dir) / FILE
+    if not Path(run_dir).is_dir():
+        raise RlhpError(f"no such run directory: {run_dir}")
+    data = _read(path)
+    token = secrets.token_urlsafe(24)
+    data["labellers"].append({"name": name, "token_sha256": _digest(token), "created": time.time()})
+    atomic_write_text(path, json.dumps(data, indent=2))
+    return token
+
+
+def _read(path: Path) -> dict:
+    if not path.exists():
+        return {"version": VERSION, "labellers": []}
+    try:
+        data = json.loads(path.read_text())
+        if not isinstance(data.get("labellers"), list):
+            raise ValueError("no labellers list")
+    except (OSError, ValueError) as exc:
+        raise RlhpError(f"{path}: unreadable invitations ({exc})") from None
+    return data
+
+
+class Invitations:
+    """Token → labeller lookups for the server, re-read when the file changes."""
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.path = Path(run_dir) / FILE
+        self._lock = threading.Lock()
+        self._mtime: float | None = None
+        self._by_digest: dict[str, str] = {}
+
+    def labeller(self, token: str) -> str | None:
+        """The invited labeller this token belongs to, or ``None``."""
+        self._refresh()
+        digest = _digest(token)
+        for known, name in self._by_digest.items():
+            if hmac.compare_digest(known, digest):
+                return name
+        return None
+
+    def _refresh(self) -> None:
+        try:
+            mtime = self.path.stat().st_mtime
+        except FileNotFoundError:
+            mtime = None
+        with self._lock:
+            if mtime == self._mtime:
+                return
+            self._mtime = mtime
+            data = _read(self.path) if mtime is not None else {"labellers": []}
+            self._by_digest = {str(e["token_sha256"]): str(e["name"]) for e in data["labellers"]}
+
+
+def _invite_command(args: argparse.Namespace) -> int:
+    token = invite(args.run_dir, args.name)
+    url = f"http://{args.host}:{args.port}/?token={token}" if args.port else f"?token={token}"
+    print(f"invitation for {args.name.strip()}: {url}")
+    print("(send it to them only; the token is not shown again)")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``rlhp invite`` to the CLI."""
+    p = subparsers.add_parser(
+        "invite",
+        help="a labelling link for one named person (their answers are theirs alone)",
+        description=(
+            "Make an invitation token for NAME on RUN_DIR's labelling page. Whoever opens the "
+            "page with it labels as NAME, whatever name the page is sent."
+        ),
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
+    p.add_argument("name", metavar="NAME", help="the labeller's name")
+    p.add_argument("--host", default="127.0.0.1", help="the page's host, for the printed link")
+    p.add_argument("--port", type=int, default=0, help="the page's port (0: print the token only)")
+    p.set_defaults(func=_invite_command)
