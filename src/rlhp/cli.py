@@ -20,6 +20,7 @@ _SUBCOMMAND_MODULES = (
     "rlhp.store.backup",
     "rlhp.store.transfer",
     "rlhp.web.invitations",
+    "rlhp.demos",
 )
 
 
@@ -145,6 +146,15 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         help="answers each query wants from different people (--teacher human; default 1)",
     )
     p.add_argument(
+        "--demos",
+        default=None,
+        help="demonstrations (rlhp demos): behaviour cloning first, and their clips preferred "
+        "to the initial policy's (Ibarz et al. 2018)",
+    )
+    p.add_argument(
+        "--bc-epochs", type=int, default=None, help="behaviour-cloning passes (default 20)"
+    )
+    p.add_argument(
         "--reset-critic",
         action="store_true",
         help="with --relabel-replay: new critic weights at the first reward version (PEBBLE)",
@@ -207,6 +217,8 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         relabel_replay=args.relabel_replay or None,
         reset_critic=args.reset_critic or None,
         clips_per_query=args.clips_per_query,
+        demos=args.demos,
+        bc_epochs=args.bc_epochs,
         answers_per_query=args.answers_per_query,
         pretrain_steps=args.pretrain_steps,
         learning_starts=args.learning_starts,

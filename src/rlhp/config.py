@@ -143,6 +143,10 @@ class TrainConfig:
     # How labels spread over the run after the first ones: "paper" (a rate ∝ c / (T + c)) or
     # "uniform" (equal batches every round, PEBBLE).
     schedule: str = "paper"
+    # Demonstrations (rlhp.demos): behaviour cloning before RL, and their clips preferred to
+    # the initial policy's (Ibarz et al. 2018); None: none.
+    demos: str | None = None
+    bc_epochs: int = 20
     # The named settings this config started from (``--method``; see METHODS).
     method: str = "paper"
     progress: bool = True
@@ -207,6 +211,10 @@ class TrainConfig:
                 "--answers-per-query above 1 asks several people; a synthetic or scripted "
                 "teacher answers each query once (use --teacher human)"
             )
+        if self.demos is not None and not Path(self.demos).is_file():
+            raise RlhpError(f"--demos {self.demos}: no such file")
+        if self.bc_epochs < 0:
+            raise RlhpError(f"--bc-epochs must be non-negative, got {self.bc_epochs}")
         if self.round_every is not None and self.round_every < 1:
             raise RlhpError(f"--round-every must be positive, got {self.round_every}")
         if self.schedule not in SCHEDULES:

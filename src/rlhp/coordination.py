@@ -70,14 +70,7 @@ class Coordinator:
         self.state = state
         self.status = status
         self.log_scalars = log_scalars
-        self.fitter = RewardFitter(
-            store,
-            model,
-            rundir.models,
-            cfg.fit.val_fraction,
-            cfg.label_window,
-            base_error_rate=cfg.fit.random_answer_prob,
-        )
+        self.fitter = RewardFitter.for_run(store, model, rundir, cfg, preset)
         self.round_every = cfg.round_every or int(min(10_000, max(1_000, cfg.steps // 100)))
         # Called after a new reward version is in ``model`` (the run's reward consumer).
         self.on_new_version: Callable[[], None] = lambda: None

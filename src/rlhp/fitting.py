@@ -6,13 +6,20 @@ import copy
 import logging
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rlhp.demos import DEMO_LABELLER, DEMO_QUERY_BASE
 from rlhp.reliability import LabellerReliability, labeller_reliability
 from rlhp.reward import PairTarget, PreferenceData, RewardModel
 from rlhp.segments import Segment
 from rlhp.store import Store
+
+if TYPE_CHECKING:
+    from rlhp.config import TrainConfig
+    from rlhp.presets import EnvPreset
+    from rlhp.rundir import RunDir
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +49,9 @@ class RewardFitter:
         window: int | None = None,
         norm_segments: int = 500,
         base_error_rate: float = 0.1,
+        demo_segments: list[Segment] | None = None,
+        demo_pairs: int = 0,
+        seed: int = 0,
     ) -> None:
         self.store = store
         self.model = model
@@ -57,9 +67,37 @@ class RewardFitter:
         self._labelled_ids: set[int] = set()  # every segment a label was given on
         self._last_label = 0
         self.rejected_fits = 0  # fits not published because their loss or weights were not finite
+        # Demonstrations (Ibarz et al. 2018): their clips, preferred to the initial policy's in
+        # ``demo_pairs`` pairs drawn once the first queries exist (rlhp.demos).
+        self.demo_segments = demo_segments or []
+        self.demo_pairs = demo_pairs
+        self._demo_targets: list[PairTarget] = []
+        self._seed = seed
         # With several labellers: each one's standing after the last fit, and error rates.
         self.reliability: list[LabellerReliability] = []
         self.error_rates: dict[str, float] = {}
+
+    @classmethod
+    def for_run(
+        cls, store: Store, model: RewardModel, rundir: RunDir, cfg: TrainConfig, preset: EnvPreset
+    ) -> RewardFitter:
+        """The fitter of a run as its config says (window, ε, demonstrations)."""
+        demos: list[Segment] | None = None
+        if cfg.demos:
+            from rlhp.demos import Demos
+
+            demos = Demos.load(cfg.demos).segments(preset.segment_steps)
+        return cls(
+            store,
+            model,
+            rundir.models,
+            cfg.fit.val_fraction,
+            cfg.label_window,
+            base_error_rate=cfg.fit.random_answer_prob,
+            demo_segments=demos,
+            demo_pairs=round(cfg.labels * cfg.initial_fraction()),
+            seed=cfg.seed,
+        )
 
     def dataset(self) -> PreferenceData | None:
         """All labels so far, or the most recent ``window`` (new ones are read incrementally);
@@ -86,8 +124,10 @@ class RewardFitter:
                     len(self._pair_label),
                 )
                 del self._pairs[:keep], self._pair_label[:keep]
+        if self.demo_segments and not self._demo_targets:
+            self._demo_targets = self._demonstration_pairs()
         try:
-            return PreferenceData.build(self._pairs, self.val_fraction)
+            return PreferenceData.build(self._pairs + self._demo_targets, self.val_fraction)
         except ValueError:
             return None
 
@@ -99,10 +139,30 @@ class RewardFitter:
         """Whether the store holds labels this fitter has not fitted on yet."""
         return self.n_labels < self.store.count_labels()
 
+    def _demonstration_pairs(self) -> list[PairTarget]:
+        """Demonstration clips preferred to clips of the initial policy: those its first queries
+        showed (the same in every process that fits; they are never pruned)."""
+        rows = self.store._read(
+            "SELECT DISTINCT s.segment_id FROM query_segments s JOIN queries q "
+            "ON q.id = s.query_id WHERE q.env_step = (SELECT MIN(env_step) FROM queries)"
+        )
+        initial = self.store.get_segments(sorted(int(r["segment_id"]) for r in rows))
+        if not initial:
+            return []
+        rng = np.random.default_rng([self._seed, 5])
+        demo = rng.integers(len(self.demo_segments), size=self.demo_pairs)
+        other = rng.integers(len(initial), size=self.demo_pairs)
+        return [
+            (self.demo_segments[d], initial[o], 1.0, DEMO_QUERY_BASE + k, DEMO_LABELLER)
+            for k, (d, o) in enumerate(zip(demo, other, strict=True))
+        ]
+
     def _estimate_reliability(self, data: PreferenceData) -> None:
         """Each labeller's error rate against the model just fitted (:mod:`rlhp.reliability`)."""
         assert data.labeller is not None
         idx = _decided(data)
+        if DEMO_LABELLER in data.labellers:  # auto-labels: not a person to rate
+            idx = idx[data.labeller[idx] != data.labellers.index(DEMO_LABELLER)]
         # Judged on answers the model was not fitted on, where every labeller has enough: on
         # its own training answers the model has learned part of a random labeller's noise.
         held_out = idx[data.is_val[idx]]
@@ -129,7 +189,7 @@ class RewardFitter:
         data = self.dataset()
         if data is None:
             return None
-        several = len(data.labellers) > 1
+        several = len(set(data.labellers) - {DEMO_LABELLER}) > 1
         if several and self.error_rates:  # each labeller's ε from the previous fit
             base = self.base_error_rate
             rates = np.array([self.error_rates.get(n, base) for n in data.labellers])

@@ -41,6 +41,7 @@ def build_summary(
         "ablation": cfg.ablation,
         "method": cfg.method,
         "pretrain_steps": cfg.pretrain_steps,
+        "demos": cfg.demos,
         "labels_budget": cfg.labels if learned else 0,
         "env_steps": state.env_steps,
         "steps_budget": cfg.steps,

@@ -137,6 +137,13 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
                 raise RlhpError(str(exc)) from None
         if cfg.pretrain_steps:
             StateEntropyReward(warmup.obs_size(env.observation_space), memory=1)  # no pixels
+        if cfg.demos:
+            from rlhp.demos import Demos
+
+            demos = Demos.load(cfg.demos)
+            if demos.env_id != cfg.env_id:
+                raise RlhpError(f"--demos {cfg.demos}: demonstrations of {demos.env_id}, "
+                                f"not {cfg.env_id}")  # fmt: skip
     finally:
         env.close()
     teacher = None
@@ -225,6 +232,8 @@ class Run:
             if plan.resume:
                 # Killed before its first checkpoint: the policy starts again, labels are kept.
                 self.curve.reset()
+            if cfg.demos and cfg.bc_epochs:
+                self.bc_nll = warmup.clone_demonstrations(self)
         self.consumer: RewardConsumer = PerStepReward()
         if cfg.relabel_replay:
             # The critic is reset at the run's first reward version, not again after a resume.

@@ -1,7 +1,8 @@
 """What comes before RL on r̂: the first segments, the first labels and the reward pre-training.
 
 Paper A.1: the first labels compare segments of the random initial policy, and the reward model
-is pre-trained on them. PEBBLE (Lee et al. 2021) puts a phase before that: the agent learns on
+is pre-trained on them. With ``--demos`` the policy is first a behaviour clone of the demonstrations (Ibarz et al.
+2018). PEBBLE (Lee et al. 2021) puts a phase before the first labels: the agent learns on
 a state-entropy reward (:mod:`rlhp.exploration`) for ``--pretrain-steps``, and the first labels
 compare that policy's segments instead.
 """
@@ -61,6 +62,18 @@ def pretrain(run: Run) -> None:
         run.reward_env.set_reward_fn(run.model.predict)
     run.state.env_steps = run.reward_env.env_steps
     run.state.pretrain_done = True
+
+
+def clone_demonstrations(run: Run) -> float:
+    """Ibarz et al. 2018: the policy starts as a behaviour clone of ``--demos``; returns the
+    last pass's negative log-likelihood of the demonstrated actions."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from rlhp.demos import Demos, behaviour_cloning
+
+    normalizer = run.train_env if isinstance(run.train_env, VecNormalize) else None
+    demos = Demos.load(run.cfg.demos or "")
+    return behaviour_cloning(run.agent, demos, normalizer, run.cfg.bc_epochs, run.cfg.seed)
 
 
 def initial_labels(run: Run, coordinator: Coordinator) -> None:

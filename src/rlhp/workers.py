@@ -151,14 +151,7 @@ def _fitter(
     latest = store.latest_model()
     if latest is not None:  # a restart or a resume: go on from the newest version
         model.load(rundir.models / latest["path"])
-    fitter = RewardFitter(
-        store,
-        model,
-        rundir.models,
-        cfg.fit.val_fraction,
-        cfg.label_window,
-        base_error_rate=cfg.fit.random_answer_prob,
-    )
+    fitter = RewardFitter.for_run(store, model, rundir, cfg, preset)
     last_publish = time.time()
     while not stop():
         if model.fits == 0:

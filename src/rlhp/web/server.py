@@ -329,19 +329,7 @@ class LabelServer:
 
     def instructions(self) -> str:
         """The labeller's instructions: ``RUN_DIR/instructions.md`` if present, else the preset's."""
-        custom = self.run_dir / INSTRUCTIONS_FILE
-        if custom.is_file():
-            with open(custom, encoding="utf-8", errors="replace") as f:
-                return f.read(MAX_INSTRUCTIONS_BYTES).strip()
-        env_id = self._env_id()
-        if env_id:
-            from rlhp.presets import get_preset
-
-            try:
-                return get_preset(env_id).instructions
-            except RlhpError:
-                pass
-        return DEFAULT_INSTRUCTIONS
+        return page_instructions(self.run_dir, self._env_id())
 
     def status(self, labeller: str | None = None) -> dict[str, Any]:
         """Progress of the run as the page shows it."""
@@ -403,6 +391,22 @@ class LabelServer:
             "answers_wanted": query.answers_wanted,
             "lease_seconds": self.lease_seconds,
         }
+
+
+def page_instructions(run_dir: Path, env_id: str | None) -> str:
+    """``RUN_DIR/instructions.md`` if present, else the task preset's, else the default."""
+    custom = run_dir / INSTRUCTIONS_FILE
+    if custom.is_file():
+        with open(custom, encoding="utf-8", errors="replace") as f:
+            return f.read(MAX_INSTRUCTIONS_BYTES).strip()
+    if env_id:
+        from rlhp.presets import get_preset
+
+        try:
+            return get_preset(env_id).instructions
+        except RlhpError:
+            pass
+    return DEFAULT_INSTRUCTIONS
 
 
 def _check_labeller(value: Any) -> str:

@@ -1,0 +1,209 @@
+"""Demonstrations with preferences (Ibarz et al. 2018): ``rlhp demos`` and ``--demos PATH``.
+
+A demonstration file holds whole episodes of someone acting well (here: a saved rlhp policy,
+``rlhp demos RUN_DIR --episodes N``). A run given ``--demos`` uses them twice:
+
+1. **Behaviour cloning** before RL: the policy is trained to give the demonstrated actions high
+   probability (``--bc-epochs`` passes of maximum likelihood), so RL starts near the
+   demonstrator instead of at random.
+2. **Auto-labelled preferences**: clips cut from the demonstrations are preferred to clips of
+   the initial policy, as many pairs as the run's first labels, on top of the usual queries
+   (they cost no label of the budget and are not in the store: they follow from the file).
+
+Format (``.npz``, NumPy's zip of arrays): ``env_id``, ``episodes`` (a count), and per episode
+``k``: ``obs_k`` ``(T+1, ...)`` (the last is the final observation), ``actions_k`` ``(T, ...)``,
+``rewards_k`` ``(T,)`` (the true reward) and, where the env has one, ``states_k`` ``(T, ...)``
+(the simulator state before each step, for clips).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlhp.errors import RlhpError
+from rlhp.segments import Segment
+
+# Labeller name of the auto-labelled demonstration pairs (in the fit, never in the store).
+DEMO_LABELLER = "demonstration"
+# Query ids of those pairs (for the train/validation split) start here, above any real id.
+DEMO_QUERY_BASE = 2**62
+
+
+@dataclass
+class Episode:
+    obs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    states: np.ndarray | None
+
+    @property
+    def true_return(self) -> float:
+        return float(self.rewards.sum())
+
+
+@dataclass
+class Demos:
+    env_id: str
+    episodes: list[Episode]
+
+    def save(self, path: str | Path) -> None:
+        arrays: dict[str, Any] = {"env_id": np.array(self.env_id), "episodes": len(self.episodes)}
+        for k, ep in enumerate(self.episodes):
+            arrays[f"obs_{k}"] = ep.obs
+            arrays[f"actions_{k}"] = ep.actions
+            arrays[f"rewards_{k}"] = ep.rewards
+            if ep.states is not None:
+                arrays[f"states_{k}"] = ep.states
+        np.savez_compressed(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Demos:
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                n = int(data["episodes"])
+                episodes = [
+                    Episode(
+                        data[f"obs_{k}"],
+                        data[f"actions_{k}"],
+                        data[f"rewards_{k}"].astype(np.float32),
+                        data[f"states_{k}"] if f"states_{k}" in data.files else None,
+                    )
+                    for k in range(n)
+                ]
+                return cls(str(data["env_id"]), episodes)
+        except (OSError, KeyError, ValueError) as exc:
+            raise RlhpError(f"--demos {path}: not an rlhp demonstration file ({exc})") from None
+
+    def transitions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every (observation, action) pair of every episode."""
+        obs = np.concatenate([ep.obs[: len(ep.actions)] for ep in self.episodes])
+        actions = np.concatenate([ep.actions for ep in self.episodes])
+        return obs, actions
+
+    def segments(self, length: int) -> list[Segment]:
+        """Non-overlapping clips of ``length`` steps cut from the episodes."""
+        out = []
+        for ep in self.episodes:
+            for start in range(0, len(ep.actions) - length + 1, length):
+                stop = start + length
+                out.append(
+                    Segment(
+                        obs=ep.obs[start:stop],
+                        actions=ep.actions[start:stop],
+                        true_rewards=ep.rewards[start:stop],
+                        states=None if ep.states is None else ep.states[start:stop],
+                        env_step=0,
+                    )
+                )
+        return out
+
+
+def record_demos(run_dir: str | Path, episodes: int, seed: int) -> Demos:
+    """Episodes of a saved run's policy (deterministic), on the true reward, with states."""
+    from rlhp.api import load
+
+    loaded = load(run_dir)
+    env = loaded.preset.make_env()
+    out = []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=seed + k)
+            observations, actions, rewards, states = [obs], [], [], []
+            done = False
+            while not done:
+                action = loaded.predict(obs[None])[0]
+                obs, reward, terminated, truncated, info = env.step(action)
+                observations.append(obs)
+                actions.append(action)
+                rewards.append(info.get("true_reward", reward))
+                states.append(info.get("render_state"))
+                done = terminated or truncated
+            out.append(
+                Episode(
+                    np.asarray(observations),
+                    np.asarray(actions),
+                    np.asarray(rewards, dtype=np.float32),
+                    None if states[0] is None else np.asarray(states),
+                )
+            )
+    finally:
+        env.close()
+    return Demos(loaded.config.env_id, out)
+
+
+def behaviour_cloning(agent: Any, demos: Demos, normalizer: Any, epochs: int, seed: int) -> float:
+    """Maximum-likelihood training of ``agent``'s policy on the demonstrated actions; returns
+    the last epoch's mean negative log-likelihood. PPO, A2C, TRPO (their policy's
+    ``evaluate_actions``) and SAC (its actor's squashed Gaussian) are supported."""
+    import torch
+    from stable_baselines3.common.utils import obs_as_tensor
+
+    obs, actions = demos.transitions()
+    if normalizer is not None:  # the policy sees normalised observations: start from the demos'
+        normalizer.obs_rms.update(obs)
+        obs = normalizer.normalize_obs(obs)
+    policy = agent.policy
+    rng = np.random.default_rng(seed)
+    batch = 256
+    nll = float("nan")
+    policy.set_training_mode(True)
+    actor = getattr(agent, "actor", None)
+    optimizer = actor.optimizer if actor is not None else policy.optimizer
+    for _ in range(epochs):
+        order = rng.permutation(len(obs))
+        losses = []
+        for start in range(0, len(obs), batch):
+            idx = order[start : start + batch]
+            o = obs_as_tensor(obs[idx], agent.device)
+            a = torch.as_tensor(actions[idx], device=agent.device)
+            if actor is not None:  # SAC: the actor's tanh-squashed Gaussian, on scaled actions
+                mean, log_std, _ = actor.get_action_dist_params(o)
+                dist = actor.action_dist.proba_distribution(mean, log_std)
+                scaled = torch.as_tensor(policy.scale_action(actions[idx]), device=agent.device)
+                log_prob = dist.log_prob(scaled.clamp(-1 + 1e-6, 1 - 1e-6))
+            else:
+                _, log_prob, _ = policy.evaluate_actions(o, a)
+            loss = -log_prob.mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(float(loss.detach()))
+        nll = float(np.mean(losses))
+    policy.set_training_mode(False)
+    return nll
+
+
+def _demos_command(args: argparse.Namespace) -> int:
+    if args.episodes < 1:
+        raise RlhpError(f"--episodes must be positive, got {args.episodes}")
+    demos = record_demos(args.run_dir, args.episodes, args.seed)
+    out = args.out or str(Path(args.run_dir) / f"demos-{args.episodes}.npz")
+    if Path(out).exists():
+        raise RlhpError(f"{out} exists; choose another --out")
+    demos.save(out)
+    returns = [ep.true_return for ep in demos.episodes]
+    print(
+        f"recorded {len(returns)} episodes of {demos.env_id} (true return {np.mean(returns):.1f} "
+        f"± {np.std(returns):.1f}) to {out}; use them with rlhp train --demos {out}"
+    )
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``rlhp demos`` to the CLI."""
+    p = subparsers.add_parser(
+        "demos",
+        help="record demonstrations: episodes of a saved run's policy, for --demos",
+        description="Play RUN_DIR's policy (newest checkpoint, deterministic) and save the "
+        "episodes (observations, actions, true rewards, simulator states) as a --demos file.",
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run whose policy demonstrates")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=7_000_000, help="seed of the first episode")
+    p.add_argument("--out", default=None, help="the file (default RUN_DIR/demos-N.npz)")
+    p.set_defaults(func=_demos_command)

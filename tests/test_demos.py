@@ -1,0 +1,109 @@
+"""Demonstrations with preferences (issue 12; Ibarz et al. 2018): recording, BC, auto-labels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO, SAC
+
+from rlhp.cli import main
+from rlhp.config import TrainConfig
+from rlhp.demos import DEMO_LABELLER, Demos, Episode, behaviour_cloning
+from rlhp.presets import get_preset
+from rlhp.training import Run, plan_run, train
+
+
+def scripted_demos(n: int = 4, steps: int = 200) -> Demos:
+    """A demonstrator whose torque is a fixed function of the observation: −2·sin θ·… clipped."""
+    env = get_preset("Pendulum-v1").make_env()
+    episodes = []
+    for k in range(n):
+        obs, _ = env.reset(seed=k)
+        observations, actions, rewards, states = [obs], [], [], []
+        for _ in range(steps):
+            action = np.clip([-1.5 * obs[1] - 0.5 * obs[2]], -2.0, 2.0).astype(np.float32)
+            obs, r, _, _, info = env.step(action)
+            observations.append(obs)
+            actions.append(action)
+            rewards.append(info["true_reward"])
+            states.append(info["render_state"])
+        episodes.append(
+            Episode(
+                np.array(observations),
+                np.array(actions),
+                np.array(rewards, np.float32),
+                np.array(states),
+            )  # fmt: skip
+        )
+    env.close()
+    return Demos("Pendulum-v1", episodes)
+
+
+def _mean_action_error(agent, demos: Demos) -> float:
+    obs, actions = demos.transitions()
+    predicted = agent.predict(obs, deterministic=True)[0]
+    return float(np.mean(np.abs(predicted - actions)))
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_behaviour_cloning_makes_the_policy_act_like_the_demonstrator(tmp_path, algo):
+    demos = scripted_demos()
+    demos.save(tmp_path / "d.npz")
+    again = Demos.load(tmp_path / "d.npz")
+    assert again.env_id == "Pendulum-v1" and len(again.episodes) == 4
+    np.testing.assert_array_equal(again.episodes[1].actions, demos.episodes[1].actions)
+    env = get_preset("Pendulum-v1").make_env()
+    torch.manual_seed(0)
+    agent = (PPO if algo == "ppo" else SAC)("MlpPolicy", env, seed=0, device="cpu")
+    before = _mean_action_error(agent, demos)
+    nll = behaviour_cloning(agent, demos, None, epochs=30, seed=0)
+    after = _mean_action_error(agent, demos)
+    env.close()
+    assert np.isfinite(nll)
+    assert after < 0.5 * before and after < 0.35, (before, after)
+
+
+def test_a_run_with_demonstrations_clones_them_and_prefers_their_clips(tmp_path):
+    scripted_demos().save(tmp_path / "d.npz")
+    cfg = TrainConfig(env_id="Pendulum-v1", steps=3_000, labels=20, sync=True, progress=False,
+                      tensorboard=False, eval_every=100_000, final_eval_episodes=1,
+                      demos=str(tmp_path / "d.npz"), run_dir=str(tmp_path / "r"))  # fmt: skip
+    cfg.fit.pretrain_epochs = 5
+    run = Run(plan_run(cfg))
+    assert np.isfinite(run.bc_nll)
+    summary = run.execute()
+    assert summary["labels_used"] == 20  # the auto-labels cost nothing of the budget
+    fitter = run.coordinator.fitter
+    demo_pairs = [t for t in fitter._demo_targets if t[4] == DEMO_LABELLER]
+    assert len(demo_pairs) == 5  # as many as the run's first labels (25% of 20)
+    initial = {s.env_step for _, s, *_ in demo_pairs}
+    assert max(initial) < 1_000, "against clips of the initial policy"
+    # r̂ learned that the demonstrator's clips are better than the initial policy's.
+    model = run.model
+    demo_return = model.predicted_returns([p[0] for p in demo_pairs]).mean()
+    initial_return = model.predicted_returns([p[1] for p in demo_pairs]).mean()
+    assert demo_return > initial_return
+
+
+def test_rlhp_demos_records_a_runs_policy_and_bad_files_are_refused(tmp_path, capsys):
+    run_dir = tmp_path / "r"
+    cfg = TrainConfig(env_id="Pendulum-v1", steps=2_000, labels=10, sync=True, progress=False,
+                      tensorboard=False, eval_every=100_000, final_eval_episodes=1,
+                      run_dir=str(run_dir))  # fmt: skip
+    cfg.fit.pretrain_epochs = 3
+    train(cfg)
+    out = tmp_path / "demos.npz"
+    assert main(["demos", str(run_dir), "--episodes", "2", "--out", str(out)]) == 0
+    assert "recorded 2 episodes of Pendulum-v1" in capsys.readouterr().out
+    demos = Demos.load(out)
+    assert [len(e.actions) for e in demos.episodes] == [200, 200]
+    assert demos.episodes[0].states is not None and demos.episodes[0].obs.shape == (201, 3)
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    assert main(["train", "--env", "Pendulum-v1", "--demos", str(tmp_path / "bad.npz"),
+                 "--run-dir", str(tmp_path / "x")]) == 2  # fmt: skip
+    assert "not an rlhp demonstration file" in capsys.readouterr().err
+    assert main(["train", "--env", "HalfCheetah-v5", "--demos", str(out),
+                 "--run-dir", str(tmp_path / "y")]) == 2  # fmt: skip
+    assert "demonstrations of Pendulum-v1" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
