@@ -193,3 +193,15 @@ def test_sprite_sheet_tiles_frames_in_order() -> None:
     assert pixels[0, 0, 0] == 0 and pixels[0, 6, 0] == 20 and pixels[4, 0, 0] == 60
     with pytest.raises(ValueError):
         sprite_sheet([])
+
+
+def test_the_plot_names_each_observation_and_its_value_at_the_cursor() -> None:
+    from rlhp.web.clips import plot_frames
+
+    obs = np.cumsum(np.random.default_rng(0).normal(size=(12, 4)), axis=0)
+    named = plot_frames(obs, 256, ["cart x", "cart speed", "pole angle", "pole speed"])
+    plain = plot_frames(obs, 256)
+    legend = slice(256 - 40, 256)  # the legend's rows under the plot
+    assert not np.array_equal(named[0][legend], plain[0][legend]), "names drawn"
+    assert not np.array_equal(named[0][legend], named[5][legend]), "values follow the cursor"
+    assert np.array_equal(named[0][:20], named[5][:20]), "the title stays"

@@ -191,25 +191,35 @@ _PLOT_COLOURS = [
 ]  # fmt: skip
 
 
-def plot_frames(obs: np.ndarray, size: int = 256) -> list[np.ndarray]:
+def plot_frames(
+    obs: np.ndarray, size: int = 256, names: list[str] | None = None
+) -> list[np.ndarray]:
     """Frames of a plot of the observation over time, a cursor marking the current step.
 
-    For segments without replayable simulator state: each observation dimension is one line,
-    scaled to the segment's own range, so the labeller sees how the state evolves, not the scene.
+    The last resort, for segments without a simulator state to replay or images to show: each
+    observation dimension (the first 10) is one line, scaled to the segment's own range. A
+    legend names each line (``names``, else ``obs[i]``) with its value at the cursor; the x axis
+    is the step in the clip.
     """
     values = np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)
     values = values[:, :10]
     n, dims = values.shape
-    lo, hi = values.min(axis=0), values.max(axis=0)
+    names = [names[d] if names and d < len(names) else f"obs[{d}]" for d in range(dims)]
+    lo, hi = np.nanmin(values, axis=0), np.nanmax(values, axis=0)
     span = np.where(hi - lo > 1e-9, hi - lo, 1.0)
-    scaled = (values - lo) / span
-    top, bottom, left, right = 30, size - 10, 10, size - 10
+    scaled = np.nan_to_num((values - lo) / span, nan=0.5)
+    legend_rows = math.ceil(dims / 2)
+    top, left, right = 30, 10, size - 10
+    bottom = size - 24 - 12 * legend_rows
     font = ImageFont.load_default()
     base = Image.new("RGB", (size, size), (255, 255, 255))
     draw = ImageDraw.Draw(base)
     draw.text((left, 4), "no simulator state to replay:", fill=(60, 60, 60), font=font)
-    draw.text((left, 16), "observations over time", fill=(60, 60, 60), font=font)
+    draw.text((left, 16), "each observation, scaled to its range", fill=(60, 60, 60), font=font)
     draw.rectangle((left, top, right, bottom), outline=(200, 200, 200))
+    draw.text((left, bottom + 2), "step 0", fill=(90, 90, 90), font=font)
+    end = f"step {n - 1}"
+    draw.text((right - 6 * len(end), bottom + 2), end, fill=(90, 90, 90), font=font)
 
     def x_of(t: int) -> float:
         return left + (right - left) * (t / max(1, n - 1))
@@ -219,6 +229,7 @@ def plot_frames(obs: np.ndarray, size: int = 256) -> list[np.ndarray]:
         if n == 1:
             points = points * 2
         draw.line(points, fill=_PLOT_COLOURS[d % len(_PLOT_COLOURS)], width=2)
+    column = (right - left) // 2
     frames = []
     for t in range(n):
         frame = base.copy()
@@ -229,6 +240,11 @@ def plot_frames(obs: np.ndarray, size: int = 256) -> list[np.ndarray]:
             y = bottom - (bottom - top) * scaled[t, d]
             colour = _PLOT_COLOURS[d % len(_PLOT_COLOURS)]
             fd.ellipse((x - 3, y - 3, x + 3, y + 3), fill=colour)
+            lx = left + column * (d % 2)
+            ly = bottom + 16 + 12 * (d // 2)
+            fd.rectangle((lx, ly + 2, lx + 8, ly + 9), fill=colour)
+            label = f"{names[d][:14]} {values[t, d]:+.3g}"
+            fd.text((lx + 12, ly), label, fill=(40, 40, 40), font=font)
         frames.append(np.asarray(frame))
     return frames
 
@@ -398,7 +414,14 @@ class ClipRenderer:
         pixels = pixel_frames(segment.obs)
         if pixels is not None:
             return [pixels[t] for t in steps], "pixels", None
-        return plot_frames(segment.obs[steps], self.size), "plot", None
+        return plot_frames(segment.obs[steps], self.size, self._obs_names()), "plot", None
+
+    def _obs_names(self) -> list[str] | None:
+        """Names of the observation's numbers, where the env gives them
+        (``observation_names`` on the unwrapped env, as a user's env may define)."""
+        env = self._state_env()
+        names = getattr(env.unwrapped, "observation_names", None) if env is not None else None
+        return [str(x) for x in names] if names is not None else None
 
     def _sized(self, frame: np.ndarray) -> np.ndarray:
         """A frame whose longer side is the clip size (classic control draws 600×400)."""
