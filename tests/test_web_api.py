@@ -605,7 +605,7 @@ def test_openapi_describes_every_route(client: Client) -> None:
     spec = json.loads(body)
     assert status == 200 and spec["openapi"].startswith("3.")
     assert set(spec["paths"]) == {
-        "/api/next", "/api/label", "/api/status", "/clips/{name}", "/openapi.json",
+        "/api/next", "/api/label", "/api/undo", "/api/status", "/clips/{name}", "/openapi.json",
     }  # fmt: skip
     answer = spec["components"]["schemas"]["Answer"]
     assert answer["properties"]["judgement"]["enum"] == ["left", "right", "equal", "incomparable"]
@@ -690,3 +690,38 @@ def test_an_invitation_decides_who_labels_whatever_name_is_sent(run_dir: Path, c
     finally:
         server.stop()
     assert main(["invite", str(run_dir), "no/slash"]) == 2
+
+
+def test_undo_takes_back_your_own_last_answer_within_the_window(run_dir: Path) -> None:
+    server = start_server(run_dir)
+    client = Client(server)
+
+    def undo(label_id, labeller):
+        body = json.dumps({"label_id": label_id, "labeller": labeller}).encode()
+        status, _, reply = client.request(
+            "POST", "/api/undo", body, headers={"Content-Type": "application/json"}
+        )
+        return status, json.loads(reply)
+
+    try:
+        qid = client.next("ann")[1]["query_id"]
+        status, label = client.label(qid, "left", "ann")
+        assert status == 200
+        assert undo(label["label_id"], "bob")[0] == 409, "not bob's to take back"
+        status, reply = undo(label["label_id"], "ann")
+        assert status == 200 and reply["query_id"] == qid
+        with store_of(server) as store:
+            assert store.count_labels() == 0 and store.get_meta("labels_removed") == 1
+        # The same pair comes back to ann (leased to her again), and she answers otherwise.
+        assert client.next("ann")[1]["query_id"] == qid
+        status, again = client.label(qid, "right", "ann")
+        assert status == 200 and again["judgement"] == "right"
+        with store_of(server) as store:
+            old = store._read("SELECT id FROM labels WHERE id=?", (again["label_id"],))[0]
+        # Too late: the window is measured from the answer.
+        with store_of(server) as store, store._write() as c:
+            c.execute("UPDATE labels SET created=created-60 WHERE id=?", (old["id"],))
+        status, reply = undo(again["label_id"], "ann")
+        assert status == 409 and "too late" in reply["error"]
+    finally:
+        server.stop()

@@ -55,7 +55,8 @@ def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
     playwright = pytest.importorskip("playwright.sync_api")
     from test_web_api import TOKEN, make_run
 
-    make_run(tmp_path, n_segments=4, n_queries=3, steps=12)
+    # Four pairs: the page's first load (before the reload below) leases one to an anonymous id.
+    make_run(tmp_path, n_segments=4, n_queries=4, steps=12)
     server = LabelServer(tmp_path, token=TOKEN, clip_size=96).start()
     store = Store(tmp_path, create=False)
     try:
@@ -91,20 +92,36 @@ def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
                     " && !document.getElementById('answer-right').disabled",
                     timeout=60_000,
                 )
+                second = page.evaluate("() => window.rlhp.current.query_id")
                 page.click("#answer-right")
                 wait_for_labels(store, 2)
                 page.wait_for_function(
                     "() => document.getElementById('labels').textContent === '2'", timeout=30_000
                 )
+                # A mistyped key: u takes the answer back and shows that pair again.
+                page.wait_for_function(
+                    "() => !document.getElementById('undo').hidden"
+                    " && !document.getElementById('answer-right').disabled",
+                    timeout=60_000,
+                )
+                page.keyboard.press("u")
+                page.wait_for_function(
+                    f"() => window.rlhp.current && window.rlhp.current.query_id === {second}"
+                    " && !document.getElementById('answer-left').disabled",
+                    timeout=60_000,
+                )
+                assert store.count_labels() == 1
+                page.keyboard.press("ArrowLeft")
+                wait_for_labels(store, 2)
                 assert not errors
             finally:
                 browser.close()
         labels = store.labels()
         assert [(b.judgement.answer, b.labeller) for b in labels] == [
             ("left", "tester"),
-            ("right", "tester"),
+            ("left", "tester"),  # the second answer, "right", was taken back and given again
         ]
-        assert labels[0].query_id == shown and labels[1].query_id != shown
+        assert labels[0].query_id == shown and labels[1].query_id == second != shown
     finally:
         store.close()
         server.stop()

@@ -66,6 +66,7 @@ class RewardFitter:
         self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
         self._labelled_ids: set[int] = set()  # every segment a label was given on
         self._last_label = 0
+        self._removed_seen = 0  # the store's count of labels taken back (undo), as last read
         self.rejected_fits = 0  # fits not published because their loss or weights were not finite
         # Demonstrations (Ibarz et al. 2018): their clips, preferred to the initial policy's in
         # ``demo_pairs`` pairs drawn once the first queries exist (rlhp.demos).
@@ -102,6 +103,14 @@ class RewardFitter:
     def dataset(self) -> PreferenceData | None:
         """All labels so far, or the most recent ``window`` (new ones are read incrementally);
         ``None`` if none is usable."""
+        removed = self.store.get_meta("labels_removed", 0)
+        if removed != self._removed_seen:  # an undo took a label back: read them all again
+            self._removed_seen = removed
+            self._pairs.clear()
+            self._pair_label.clear()
+            self._labelled_ids.clear()
+            self._n_labels = 0
+            self._last_label = 0
         new = self.store.labels(after_id=self._last_label)
         if new:
             segs = self.store.get_segments([i for lab in new for i in lab.segment_ids])

@@ -17,6 +17,7 @@ from rlhp.store.records import (
     LabelRejected,
     NotLeased,
     Query,
+    TooLateToUndo,
     UnknownQuery,
 )
 from rlhp.store.schema import SCHEMA_VERSION
@@ -32,6 +33,7 @@ __all__ = [
     "NotLeased",
     "Query",
     "Store",
+    "TooLateToUndo",
     "UnknownQuery",
 ]
 

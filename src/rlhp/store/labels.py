@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import time
 
@@ -12,6 +13,7 @@ from rlhp.store.records import (
     InvalidJudgement,
     Label,
     NotLeased,
+    TooLateToUndo,
     UnknownQuery,
 )
 
@@ -138,6 +140,43 @@ class LabelTable(QueryTable):
 
     def count_labels(self) -> int:
         return int(self._read("SELECT COUNT(*) AS n FROM labels")[0]["n"])
+
+    def undo_label(
+        self, label_id: int, labeller: str, window_seconds: float, lease_seconds: float
+    ) -> int:
+        """Take back a labeller's own label given less than ``window_seconds`` ago: the label
+        is deleted, its query is pending again and leased to the same labeller (to answer
+        again). Fitters notice through the ``labels_removed`` counter and re-read the labels.
+        Returns the query id.
+
+        Raises:
+            TooLateToUndo: no such label of this labeller, or older than the window.
+        """
+        now = time.time()
+        with self._write() as c:
+            row = c.execute("SELECT * FROM labels WHERE id=?", (int(label_id),)).fetchone()
+            if row is None or row["labeller"] != labeller:
+                raise TooLateToUndo(f"label {label_id} is not one of {labeller}'s")
+            if now - float(row["created"]) > window_seconds:
+                raise TooLateToUndo(
+                    f"label {label_id} is older than {window_seconds:.0f} s: too late to undo"
+                )
+            query_id = int(row["query_id"])
+            c.execute("DELETE FROM labels WHERE id=?", (int(label_id),))
+            c.execute("UPDATE queries SET status='pending' WHERE id=?", (query_id,))
+            c.execute(
+                "INSERT INTO leases(query_id, labeller, expires) VALUES (?, ?, ?) "
+                "ON CONFLICT(query_id, labeller) DO UPDATE SET expires=excluded.expires",
+                (query_id, labeller, now + lease_seconds),
+            )
+            removed = c.execute("SELECT value FROM meta WHERE key='labels_removed'").fetchone()
+            count = (json.loads(removed["value"]) if removed else 0) + 1
+            c.execute(
+                "INSERT INTO meta(key, value) VALUES ('labels_removed', ?) "
+                "ON CONFLICT(key) DO UPDATE SET value=excluded.value",
+                (json.dumps(count),),
+            )
+        return query_id
 
     def labels_per_labeller(self) -> dict[str, int]:
         """How many labels each labeller has given, most first."""

@@ -137,5 +137,9 @@ class AlreadyAnswered(LabelRejected):
     """The query has all the answers it wants, or this labeller answered it differently."""
 
 
+class TooLateToUndo(LabelRejected):
+    """The label is not this labeller's, or older than the undo window."""
+
+
 class NotLeased(LabelRejected):
     """The query is not (or no longer) leased to this labeller."""

@@ -204,6 +204,55 @@ def openapi_spec() -> dict[str, Any]:
                     },
                 }
             },
+            "/api/undo": {
+                "post": {
+                    "operationId": "undoLabel",
+                    "summary": "Take back your own last answer (within 30 s)",
+                    "description": (
+                        "The label is deleted and its query leased to you again, so that the "
+                        "next /api/next shows it once more."
+                    ),
+                    "requestBody": {
+                        "required": True,
+                        "content": {
+                            "application/json": {
+                                "schema": {
+                                    "type": "object",
+                                    "required": ["label_id"],
+                                    "additionalProperties": False,
+                                    "properties": {
+                                        "label_id": {"type": "integer", "minimum": 1},
+                                        "labeller": {"type": "string"},
+                                    },
+                                }
+                            }
+                        },
+                    },
+                    "responses": {
+                        "200": {
+                            "description": "taken back",
+                            "content": {
+                                "application/json": {
+                                    "schema": {
+                                        "type": "object",
+                                        "properties": {
+                                            "label_id": {"type": "integer"},
+                                            "query_id": {"type": "integer"},
+                                        },
+                                    }
+                                }
+                            },
+                        },
+                        "400": _error("the body is not JSON"),
+                        "401": _UNAUTHORISED,
+                        "409": _error("not your label, or older than the undo window"),
+                        "411": _error("no Content-Length"),
+                        "413": _error("the body is too large"),
+                        "415": _error("not application/json"),
+                        "422": _error("the request does not fit the schema"),
+                    },
+                }
+            },
             "/api/status": {
                 "get": {
                     "operationId": "status",

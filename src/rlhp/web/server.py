@@ -46,6 +46,7 @@ from rlhp.store import (
     NotLeased,
     Query,
     Store,
+    TooLateToUndo,
     UnknownQuery,
 )
 from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
@@ -71,7 +72,10 @@ _REJECTED_STATUS: dict[type[LabelRejected], int] = {
     InvalidJudgement: 422,
     AlreadyAnswered: 409,
     NotLeased: 409,
+    TooLateToUndo: 409,
 }
+# How long after an answer the page may take it back.
+UNDO_SECONDS = 30.0
 
 _STATIC = {
     "app.js": "text/javascript; charset=utf-8",
@@ -83,6 +87,7 @@ _ROUTES: dict[str, tuple[str, ...]] = {
     "/index.html": ("GET",),
     "/api/next": ("GET",),
     "/api/label": ("POST",),
+    "/api/undo": ("POST",),
     "/api/status": ("GET",),
     "/openapi.json": ("GET",),
 }
@@ -540,6 +545,8 @@ class _Handler(BaseHTTPRequestHandler):
             if found is None:
                 return _Response(204, headers={"Cache-Control": "no-store"})
             return _Response.json(200, found)
+        if path == "/api/undo":
+            return self._undo()
         return self._label()
 
     @staticmethod
@@ -620,6 +627,29 @@ class _Handler(BaseHTTPRequestHandler):
             raise _HttpError(413, f"the body is larger than {MAX_BODY_BYTES} bytes")
         self._body_read = True
         return self.rfile.read(length)
+
+    def _undo(self) -> _Response:
+        body = self._read_body()
+        if self.headers.get("Content-Type", "").split(";")[0].strip().lower() != "application/json":
+            raise _HttpError(415, "send the request as application/json")
+        try:
+            data = json.loads(body.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            raise _HttpError(400, "the body must be JSON") from None
+        if not isinstance(data, dict) or set(data) - {"label_id", "labeller"}:
+            raise _HttpError(422, "send {label_id, labeller}")
+        label_id = data.get("label_id")
+        if type(label_id) is not int or not 1 <= label_id <= _MAX_SQLITE_INT:
+            raise _HttpError(422, "label_id must be a positive integer")
+        labeller = self._invited or _check_labeller(data.get("labeller"))
+        try:
+            query_id = self.app.store.undo_label(
+                label_id, labeller, UNDO_SECONDS, self.app.lease_seconds
+            )
+        except LabelRejected as exc:
+            raise _HttpError(_rejected_status(exc), str(exc)) from None
+        self.app._wake.set()
+        return _Response.json(200, {"label_id": label_id, "query_id": query_id})
 
     def _label(self) -> _Response:
         body = self._read_body()

@@ -176,7 +176,9 @@ async function answer(judgement) {
       }),
     });
     if (response.ok) {
+      const saved = await response.json();
       state.answered += 1;
+      showUndo({ label_id: saved.label_id, labeller: current.labeller });
       refreshStatus();
       await loadNext();
     } else if (response.status === 404 || response.status === 409) {
@@ -245,13 +247,64 @@ async function refreshStatus() {
   }
 }
 
+// The server takes an answer back for this long after it was given (UNDO_SECONDS).
+const UNDO_MS = 30000;
+
+function showUndo(label) {
+  state.lastLabel = label;
+  const button = $("undo");
+  button.hidden = false;
+  clearTimeout(state.undoTimer);
+  state.undoTimer = setTimeout(() => {
+    button.hidden = true;
+    state.lastLabel = null;
+  }, UNDO_MS - 1000);
+}
+
+async function undo() {
+  const last = state.lastLabel;
+  if (!last || state.busy) {
+    return;
+  }
+  state.busy = true;
+  $("undo").hidden = true;
+  state.lastLabel = null;
+  try {
+    const response = await api("/api/undo", {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify(last),
+    });
+    const body = await response.json().catch(() => ({}));
+    if (response.ok) {
+      state.answered = Math.max(0, state.answered - 1);
+      say("Taken back: here is that pair again.");
+      refreshStatus();
+      state.busy = false;
+      await loadNext();  // the server leased the pair to us again
+      return;
+    }
+    say("Cannot undo: " + (body.error || response.status), true);
+  } catch (err) {
+    say("Cannot undo (" + err.message + ").", true);
+  } finally {
+    state.busy = false;
+  }
+}
+
 function setupAnswers() {
+  $("undo").addEventListener("click", undo);
   for (const button of document.querySelectorAll(".answers button")) {
     button.addEventListener("click", () => answer(button.dataset.judgement));
   }
   document.addEventListener("keydown", (event) => {
     if (event.target instanceof HTMLInputElement || event.altKey || event.ctrlKey ||
         event.metaKey) {
+      return;
+    }
+    if (event.key === "u" || event.key === "Backspace") {
+      event.preventDefault();
+      undo();
       return;
     }
     const judgement = KEYS[event.key];
