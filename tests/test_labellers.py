@@ -94,3 +94,24 @@ def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
         assert table["eve"]["labels"] == 100 and table["eve"]["error_rate"] == pytest.approx(
             rates["eve"], abs=1e-3
         )
+
+
+def test_a_fitter_forgets_a_label_that_was_taken_back(tmp_path):
+    env = get_preset("Pendulum-v1").make_env()
+    env.reset(seed=0)
+    segments = [step_segment(env, 10, env_step=10 * k) for k in range(6)]
+    env.close()
+    with Store(tmp_path) as store:
+        ids = store.add_segments(segments)
+        queries = store.add_queries([(ids[k], ids[k + 1]) for k in range(5)], None, "random", 0)
+        labels = [
+            store.add_label(q, Judgement.from_answer("left"), "ann", require_lease=False)
+            for q in queries
+        ]
+        model = make_reward_model(env.observation_space, env.action_space, RewardFitConfig())
+        fitter = RewardFitter(store, model, tmp_path, 0.3)
+        assert len(fitter.dataset()) == 5
+        store.undo_label(labels[-1].id, "ann", window_seconds=30, lease_seconds=60)
+        data = fitter.dataset()
+        assert len(data) == 4 and fitter.n_labels == 4
+        assert not fitter.has_new_labels()
