@@ -19,6 +19,7 @@ import argparse
 import csv
 import json
 import math
+import textwrap
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -459,8 +460,8 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
         ax.legend(fontsize=7, loc="best")
     for ax in list(axes.flat)[len(tasks) :]:
         ax.set_visible(False)
-    if title:
-        fig.suptitle(title)
+    if title:  # wrapped to the figure's width: one panel is narrow
+        fig.suptitle(textwrap.fill(title, width=45 * ncols), fontsize=11)
     fig.tight_layout()
     paths = [path_stem.with_suffix(".png"), path_stem.with_suffix(".svg")]
     fig.savefig(paths[0], dpi=120)
