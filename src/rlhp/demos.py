@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from rlhp.durable import refuse_existing
 from rlhp.errors import RlhpError
 from rlhp.segments import Segment
 
@@ -181,10 +182,8 @@ def behaviour_cloning(agent: Any, demos: Demos, normalizer: Any, epochs: int, se
 def _demos_command(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise RlhpError(f"--episodes must be positive, got {args.episodes}")
-    demos = record_demos(args.run_dir, args.episodes, args.seed)
-    out = args.out or str(Path(args.run_dir) / f"demos-{args.episodes}.npz")
-    if Path(out).exists():
-        raise RlhpError(f"{out} exists; choose another --out")
+    out = refuse_existing(args.out or Path(args.run_dir) / f"demos-{args.episodes}.npz")
+    demos = record_demos(args.run_dir, args.episodes, args.seed)  # after the check: not wasted
     demos.save(out)
     returns = [ep.true_return for ep in demos.episodes]
     print(

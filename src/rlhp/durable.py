@@ -15,6 +15,17 @@ from pathlib import Path
 DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS})
 
 
+def refuse_existing(path: str | Path) -> Path:
+    """``path`` as a Path, or :class:`RlhpError` if something is there already (the commands
+    that write a file the user names never overwrite one)."""
+    from rlhp.errors import RlhpError
+
+    path = Path(path)
+    if path.exists():
+        raise RlhpError(f"{path} exists; choose another --out")
+    return path
+
+
 def fsync_dir(path: str | Path) -> None:
     """Make the entries of directory ``path`` (a rename, a new file) durable."""
     fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))

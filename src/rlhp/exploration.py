@@ -40,6 +40,16 @@ def knn_distances(queries: np.ndarray, points: np.ndarray, k: int) -> np.ndarray
     return np.sqrt(kth)
 
 
+def check_obs_size(obs_size: int) -> None:
+    """:class:`RlhpError` for observations too large to compare raw (pixels)."""
+    if obs_size > MAX_OBS_SIZE:
+        raise RlhpError(
+            f"--pretrain-steps: the state-entropy reward compares raw observations, and "
+            f"{obs_size} numbers each are too many (at most {MAX_OBS_SIZE}; pixels are not "
+            "supported)"
+        )
+
+
 class StateEntropyReward:
     """The intrinsic reward of unsupervised pre-training, as a batched ``reward_fn(obs, actions)``.
 
@@ -55,12 +65,7 @@ class StateEntropyReward:
     """
 
     def __init__(self, obs_size: int, k: int = KNN_K, memory: int = MEMORY) -> None:
-        if obs_size > MAX_OBS_SIZE:
-            raise RlhpError(
-                f"--pretrain-steps: the state-entropy reward compares raw observations, and "
-                f"{obs_size} numbers each are too many (at most {MAX_OBS_SIZE}; pixels are not "
-                "supported)"
-            )
+        check_obs_size(obs_size)
         self.k = k
         self._states = np.zeros((memory, obs_size), dtype=np.float32)
         self._size = 0

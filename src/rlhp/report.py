@@ -462,12 +462,7 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
         ax.set_visible(False)
     if title:  # wrapped to the figure's width: one panel is narrow
         fig.suptitle(textwrap.fill(title, width=45 * ncols), fontsize=11)
-    fig.tight_layout()
-    paths = [path_stem.with_suffix(".png"), path_stem.with_suffix(".svg")]
-    fig.savefig(paths[0], dpi=120)
-    fig.savefig(paths[1])
-    plt.close(fig)
-    return paths
+    return _save(fig, path_stem)
 
 
 def plot_score_vs_labels(
@@ -516,6 +511,13 @@ def plot_score_vs_labels(
         ax.set_ylabel("normalised score (IQM, 95% CI)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
+    return _save(fig, path_stem)
+
+
+def _save(fig: Any, path_stem: Path) -> list[Path]:
+    """Write a figure as ``path_stem.png`` and ``.svg`` and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     paths = [path_stem.with_suffix(".png"), path_stem.with_suffix(".svg")]
     fig.savefig(paths[0], dpi=120)

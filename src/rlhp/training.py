@@ -38,7 +38,7 @@ from rlhp.coordination import AsyncCoordinator, Coordinator, SyncCoordinator
 from rlhp.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
 from rlhp.errors import RlhpError, Terminated
 from rlhp.evaluation import EvalLog, evaluate, random_policy
-from rlhp.exploration import StateEntropyReward
+from rlhp.exploration import check_obs_size
 from rlhp.presets import EnvPreset, get_preset
 from rlhp.progress import Board, RunInfo
 from rlhp.reward import RewardModel, make_reward_model
@@ -136,7 +136,7 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
             except TypeError as exc:
                 raise RlhpError(str(exc)) from None
         if cfg.pretrain_steps:
-            StateEntropyReward(warmup.obs_size(env.observation_space), memory=1)  # no pixels
+            check_obs_size(warmup.obs_size(env.observation_space))  # no pixels
         if cfg.demos:
             from rlhp.demos import Demos
 

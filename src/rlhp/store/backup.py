@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rlhp.durable import fsync_dir
+from rlhp.durable import fsync_dir, refuse_existing
 from rlhp.errors import RlhpError
 from rlhp.rundir import DB_NAME, RunDir
 
@@ -34,18 +34,22 @@ class BackupInfo:
     seconds: float
 
 
+def source_and_target(run_dir: str | Path, out: str | Path) -> tuple[Path, Path]:
+    """A run directory's store and a new file to copy it to; :class:`RlhpError` if there is
+    no store or the file exists."""
+    db = Path(run_dir) / DB_NAME
+    if not db.is_file():
+        raise RlhpError(f"{run_dir} is not an rlhp run directory (no {DB_NAME})")
+    return db, refuse_existing(out)
+
+
 def backup_store(run_dir: str | Path, out: str | Path) -> BackupInfo:
     """Copy ``run_dir``'s store to ``out`` (a new file) while others may write to it.
 
     Raises:
         RlhpError: no store there, ``out`` exists, or the copy fails its integrity check.
     """
-    src_path = Path(run_dir) / DB_NAME
-    if not src_path.is_file():
-        raise RlhpError(f"{run_dir} is not an rlhp run directory (no {DB_NAME})")
-    out = Path(out)
-    if out.exists():
-        raise RlhpError(f"{out} exists; choose another --out")
+    src_path, out = source_and_target(run_dir, out)
     out.parent.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     tmp = out.with_name(out.name + ".partial")

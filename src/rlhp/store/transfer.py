@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from rlhp.errors import RlhpError
-from rlhp.rundir import DB_NAME, RunDir
+from rlhp.rundir import RunDir
+from rlhp.store.backup import source_and_target
 from rlhp.store.records import _array, _pack, _unpack
 
 FORMAT = "rlhp-labels"
@@ -47,12 +48,7 @@ def export_labels(run_dir: str | Path, out: str | Path) -> dict[str, Any]:
 
     Returns the manifest. Reads one consistent snapshot, also while the run writes.
     """
-    db = Path(run_dir) / DB_NAME
-    if not db.is_file():
-        raise RlhpError(f"{run_dir} is not an rlhp run directory (no {DB_NAME})")
-    out = Path(out)
-    if out.exists():
-        raise RlhpError(f"{out} exists; choose another --out")
+    db, out = source_and_target(run_dir, out)
     con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=60.0)
     con.row_factory = sqlite3.Row
     try:
