@@ -52,6 +52,35 @@ def test_spec_grid_and_names() -> None:
     assert next(c for c in cells if c.env_id == "Swimmer-v5").steps == 2000
 
 
+def test_variant_budgets_envs_and_env_placeholder() -> None:
+    spec = parse_spec(
+        {
+            "envs": {"Hopper-v5": 1000, "Swimmer-v5": 2000},
+            "labels": [350, 700],
+            "variants": [
+                "full",
+                {"name": "demos", "labels": [350], "args": {"demos": "d/{env}.npz"}},
+                {"name": "rank-4", "labels": [175], "envs": ["Swimmer-v5"]},
+            ],
+        }
+    )
+    names = sorted(c.run_dir("OUT").as_posix() for c in spec.cells())
+    assert names == [
+        "OUT/Hopper-v5/labels350-demos-s0",
+        "OUT/Hopper-v5/labels350-full-s0",
+        "OUT/Hopper-v5/labels700-full-s0",
+        "OUT/Swimmer-v5/labels175-rank-4-s0",
+        "OUT/Swimmer-v5/labels350-demos-s0",
+        "OUT/Swimmer-v5/labels350-full-s0",
+        "OUT/Swimmer-v5/labels700-full-s0",
+    ]
+    demos = [c for c in spec.cells() if c.variant == "demos"]
+    assert [c.args[c.args.index("--demos") + 1] for c in demos] == [
+        "d/Hopper-v5.npz",
+        "d/Swimmer-v5.npz",
+    ]
+
+
 @pytest.mark.parametrize(
     "data, message",
     [
@@ -61,6 +90,11 @@ def test_spec_grid_and_names() -> None:
         ({"envs": {"Hopper-v5": {"steps": 10}}, "labels": ["x"]}, "integers"),
         ({"envs": {"Hopper-v5": {"steps": 10}}, "seed": 1}, "unknown key"),
         ({"labels": [1]}, "needs 'envs'"),
+        (
+            {"envs": {"Hopper-v5": 10}, "variants": [{"name": "x", "envs": ["Ant-v5"]}]},
+            "not in 'envs'",
+        ),
+        ({"envs": {"Hopper-v5": 10}, "variants": [{"name": "x", "labels": [0]}]}, "integers"),
     ],
 )
 def test_bad_specs_are_one_line_errors(data: dict, message: str) -> None:

@@ -28,7 +28,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -54,11 +54,15 @@ class Variant:
         name: the name shown in run directories and reports (``full``, ``true``, ``target`` …).
         args: ``rlhp train`` options that make this variant (option name without dashes → value).
         uses_labels: False for the true-reward baseline, which runs once per env and seed.
+        labels: the budgets this variant runs at, where not the spec's (or its env's).
+        envs: the envs this variant runs on, where not all of the spec's.
     """
 
     name: str
     args: dict[str, Any] = field(default_factory=dict)
     uses_labels: bool = True
+    labels: tuple[int, ...] | None = None
+    envs: tuple[str, ...] | None = None
 
 
 def builtin_variant(name: str) -> Variant:
@@ -152,9 +156,16 @@ class SweepSpec:
         """Every cell of the grid, in a fixed order (env, variant, budget, seed)."""
         cells: list[Cell] = []
         for env_id, entry in self.envs.items():
-            budgets = entry.get("labels", self.labels)
             for variant in self.variants:
+                if variant.envs is not None and env_id not in variant.envs:
+                    continue
+                budgets = variant.labels or entry.get("labels", self.labels)
                 options = {**self.args, **entry.get("args", {}), **variant.args}
+                # "{env}" in a value stands for the cell's env id (a per-env demos file …).
+                options = {
+                    k: v.replace("{env}", env_id) if isinstance(v, str) else v
+                    for k, v in options.items()
+                }
                 words = tuple(_option_words(options))
                 for labels in budgets if variant.uses_labels else [None]:
                     for seed in self.seeds:
@@ -200,6 +211,10 @@ def parse_spec(data: Any, default_name: str = "sweep") -> SweepSpec:
     names = [v.name for v in variants]
     if len(set(names)) != len(names):
         raise RlhpError(f"duplicate variant names in sweep spec: {names}")
+    for v in variants:
+        missing = sorted(set(v.envs or ()) - set(envs))
+        if missing:
+            raise RlhpError(f"variant {v.name}: env(s) {', '.join(missing)} are not in 'envs'")
     args = _parse_args(data.get("args", {}), "args")
     return SweepSpec(
         name=str(data.get("name", default_name)),
@@ -500,11 +515,25 @@ def _parse_variant(raw: Any) -> Variant:
         raw = "true"
     if isinstance(raw, str):
         return builtin_variant(raw)
-    if isinstance(raw, dict) and set(raw) <= {"name", "args", "uses_labels"} and "name" in raw:
-        args = _parse_args(raw.get("args", {}), f"variant {raw['name']}")
+    keys = {"name", "args", "uses_labels", "labels", "envs"}
+    if isinstance(raw, dict) and set(raw) <= keys and "name" in raw:
+        where = f"variant {raw['name']}"
+        args = _parse_args(raw.get("args", {}), where)
         uses_labels = bool(raw.get("uses_labels", args.get("reward") != "true"))
-        return Variant(str(raw["name"]), args, uses_labels)
-    raise RlhpError(f"bad variant {raw!r}: use a name or {{name: ..., args: {{...}}}}")
+        labels = raw.get("labels")
+        if labels is not None:
+            labels = tuple(_int_list(labels, f"{where}: labels", minimum=1))
+        envs = raw.get("envs")
+        if envs is not None:
+            envs = (envs,) if isinstance(envs, str) else envs
+            if not isinstance(envs, list | tuple) or not all(isinstance(e, str) for e in envs):
+                raise RlhpError(f"{where}: 'envs' must be a list of env ids")
+            envs = tuple(envs)
+        return Variant(str(raw["name"]), args, uses_labels, labels, envs)
+    raise RlhpError(
+        f"bad variant {raw!r}: use a name or {{name: ..., args: {{...}}, labels: [...], "
+        "envs: [...]}}"
+    )
 
 
 def _parse_args(raw: Any, where: str) -> dict[str, Any]:
@@ -542,6 +571,13 @@ def _int_list(raw: Any, what: str, minimum: int) -> list[int]:
 def _sweep_command(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     out = Path(args.out or Path("runs") / spec.name)
+    if args.only:
+        wanted = [w.strip() for w in args.only.split(",") if w.strip()]
+        unknown = sorted(set(wanted) - {v.name for v in spec.variants})
+        if unknown:
+            names = ", ".join(v.name for v in spec.variants)
+            raise RlhpError(f"--only: no variant {', '.join(unknown)} in the spec ({names})")
+        spec = replace(spec, variants=[v for v in spec.variants if v.name in wanted])
     cells = spec.cells()
     if args.dry_run:
         for cell in cells:
@@ -582,6 +618,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDRESS",
         help="run cells as Ray tasks: a cluster address, or 'auto' (a cluster if one is "
         "running, else a local Ray instance)",
+    )
+    p.add_argument(
+        "--only",
+        default=None,
+        metavar="VARIANTS",
+        help="run only these variants' cells (comma-separated names from the spec)",
     )
     p.add_argument("--dry-run", action="store_true", help="print the cells' commands and stop")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
