@@ -6,14 +6,17 @@ import numpy as np
 import pytest
 import torch
 
-from rlhp.config import RewardFitConfig
+from rlhp.config import RewardFitConfig, TrainConfig
+from rlhp.errors import RlhpError
 from rlhp.feedback import Judgement
 from rlhp.fitting import RewardFitter
 from rlhp.presets import get_preset
+from rlhp.queries import answer_pending
 from rlhp.reliability import estimate_error_rates, labeller_reliability
 from rlhp.reward import make_reward_model
 from rlhp.reward.losses import preference_loss
 from rlhp.store import Store
+from rlhp.teachers import make_teacher
 from segment_helpers import step_segment
 
 
@@ -115,3 +118,60 @@ def test_a_fitter_forgets_a_label_that_was_taken_back(tmp_path):
         data = fitter.dataset()
         assert len(data) == 4 and fitter.n_labels == 4
         assert not fitter.has_new_labels()
+
+
+def test_a_crowd_shares_the_queries_and_its_random_member_is_found(tmp_path):
+    env = get_preset("Pendulum-v1").make_env()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    segments = [step_segment(env, 20, env_step=20 * k) for k in range(60)]
+    env.close()
+    crowd = make_teacher("crowd:oracle,oracle,random", np.random.default_rng(0))
+    assert [m.name for m in crowd.answerers(4, 3)] == ["oracle-2", "random-3", "oracle-1"]
+    rng = np.random.default_rng(2)
+    with Store(tmp_path) as store:
+        ids = store.add_segments(segments)
+        pairs = [tuple(rng.choice(ids, 2, replace=False)) for _ in range(300)]
+        store.add_queries(pairs, None, "random", 0)
+        assert answer_pending(store, crowd) == 300
+        per = store.labels_per_labeller()
+        assert per == {"oracle-1": 100, "oracle-2": 100, "random-3": 100}
+        by_id = dict(zip(ids, segments, strict=True))
+        right = {"oracle-1": 0, "random-3": 0}
+        for lab in store.labels():
+            if lab.labeller in right:
+                a, b = (by_id[i] for i in lab.segment_ids)
+                said_left = lab.judgement.answer == "left"
+                right[lab.labeller] += said_left == (a.true_return > b.true_return)
+        assert right["oracle-1"] == 100 and 30 < right["random-3"] < 70
+        # Unweighted (--equal-labellers): the rates are still estimated and shown, but every
+        # answer is fitted with the base ε.
+        model = make_reward_model(env.observation_space, env.action_space, RewardFitConfig())
+        (tmp_path / "models").mkdir()
+        fitter = RewardFitter(store, model, tmp_path / "models", 0.4, labeller_weights=False)
+        seen = []
+        fit = model.fit
+        model.fit = lambda data, *a, **k: (seen.append(data.error_rate), fit(data, *a, **k))[1]
+        fitter.fit_and_publish(epochs=40, max_steps=400)
+        fitter.fit_and_publish(epochs=40, max_steps=400)
+        rates = fitter.error_rates
+        assert rates["random-3"] > 4 * max(rates["oracle-1"], rates["oracle-2"])
+        assert seen == [None, None]
+        fitter.labeller_weights = True
+        fitter.fit_and_publish(epochs=1, max_steps=1)
+        assert seen[-1] is not None and seen[-1].max() == pytest.approx(rates["random-3"])
+
+
+@pytest.mark.parametrize(
+    "teacher, extra, message",
+    [
+        ("crowd:oracle", {}, "at least two members"),
+        ("crowd:oracle,sloppy", {}, "sloppy is not a simulated teacher"),
+        ("crowd:oracle,random", {"answers_per_query": 3}, "only 2 members"),
+        ("crowd:oracle,random", {"clips_per_query": 4}, "judges pairs only"),
+    ],
+)
+def test_crowd_options_are_checked(teacher, extra, message):
+    cfg = TrainConfig.for_env("Pendulum-v1", teacher=teacher, **extra)
+    with pytest.raises(RlhpError, match=message):
+        cfg.validate()

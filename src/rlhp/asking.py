@@ -12,7 +12,7 @@ from rlhp.queries import QueryMaker, answer_pending
 from rlhp.reward import RewardModel
 from rlhp.schedule import LabelSchedule
 from rlhp.store import Store
-from rlhp.teachers import Teacher
+from rlhp.teachers import Crowd, Teacher
 
 
 class Asker:
@@ -34,7 +34,7 @@ class Asker:
         schedule: LabelSchedule,
         labels_budget: int,
         pool_size: int,
-        teacher: Teacher | None,
+        teacher: Teacher | Crowd | None,
     ) -> None:
         self.store = store
         self.maker = maker

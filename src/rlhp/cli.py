@@ -144,7 +144,14 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         "--answers-per-query",
         type=int,
         default=None,
-        help="answers each query wants from different people (--teacher human; default 1)",
+        help="answers each query wants from different labellers (--teacher human or "
+        "crowd:...; default 1)",
+    )
+    p.add_argument(
+        "--equal-labellers",
+        action="store_true",
+        help="trust every labeller alike (the paper's ε for all answers) instead of weighting "
+        "each by their estimated reliability",
     )
     p.add_argument(
         "--demos",
@@ -240,6 +247,8 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         if args.pretrain_epochs < 1:
             raise RlhpError(f"--pretrain-epochs must be positive, got {args.pretrain_epochs}")
         cfg.fit.pretrain_epochs = args.pretrain_epochs
+    if args.equal_labellers:
+        cfg.fit.labeller_weights = False
     cfg.validate()
     return cfg
 

@@ -10,7 +10,7 @@ from typing import Any
 from rlhp.agents import ALGORITHMS as ALGOS
 from rlhp.errors import RlhpError
 from rlhp.selection import SELECTORS
-from rlhp.teachers import RANKING_TEACHERS, SIMULATED_TEACHERS
+from rlhp.teachers import CROWD_PREFIX, RANKING_TEACHERS, SIMULATED_TEACHERS, parse_crowd
 
 # Each list of names lives beside what it names; these are the CLI's views of them.
 SELECTIONS = tuple(SELECTORS)
@@ -80,6 +80,9 @@ class RewardFitConfig:
     loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
     # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
     output: str = "linear"
+    # With several labellers, each answer's ε is its labeller's estimated error rate
+    # (rlhp.reliability); False keeps the one ε above for everyone (--equal-labellers).
+    labeller_weights: bool = True
 
 
 @dataclass
@@ -171,14 +174,16 @@ class TrainConfig:
             raise RlhpError(
                 f"unknown --ablation {self.ablation!r}; choose from {', '.join(ABLATIONS)}"
             )
+        crowd = parse_crowd(self.teacher) if self.teacher.startswith(CROWD_PREFIX) else None
         if not (
             self.teacher in SYNTHETIC_TEACHERS
             or self.teacher == "human"
             or self.teacher.startswith("python:")
+            or crowd
         ):
             raise RlhpError(
                 f"unknown --teacher {self.teacher!r}; choose from "
-                f"{', '.join(SYNTHETIC_TEACHERS)}, human, python:MODULE:FUNC"
+                f"{', '.join(SYNTHETIC_TEACHERS)}, human, python:MODULE:FUNC, crowd:A,B,..."
             )
         if self.n_envs is not None and self.n_envs < 1:
             raise RlhpError(f"--n-envs must be positive, got {self.n_envs}")
@@ -198,7 +203,8 @@ class TrainConfig:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
         if not 2 <= self.clips_per_query <= 6:
             raise RlhpError(f"--clips-per-query must be 2 to 6, got {self.clips_per_query}")
-        if self.clips_per_query > 2 and self.teacher not in RANKING_TEACHERS:
+        ranks = set(crowd) <= set(RANKING_TEACHERS) if crowd else self.teacher in RANKING_TEACHERS
+        if self.clips_per_query > 2 and not ranks:
             raise RlhpError(
                 f"--clips-per-query {self.clips_per_query}: --teacher {self.teacher} judges "
                 f"pairs only (the page's ranking view is not built yet); teachers that rank: "
@@ -206,10 +212,15 @@ class TrainConfig:
             )
         if self.answers_per_query < 1:
             raise RlhpError(f"--answers-per-query must be positive, got {self.answers_per_query}")
-        if self.answers_per_query > 1 and self.teacher != "human":
+        if crowd and self.answers_per_query > len(crowd):
             raise RlhpError(
-                "--answers-per-query above 1 asks several people; a synthetic or scripted "
-                "teacher answers each query once (use --teacher human)"
+                f"--answers-per-query {self.answers_per_query}: the crowd has only "
+                f"{len(crowd)} members"
+            )
+        if self.answers_per_query > 1 and not (self.teacher == "human" or crowd):
+            raise RlhpError(
+                "--answers-per-query above 1 asks several labellers; a synthetic or scripted "
+                "teacher answers each query once (use --teacher human or crowd:...)"
             )
         if self.demos is not None and not Path(self.demos).is_file():
             raise RlhpError(f"--demos {self.demos}: no such file")

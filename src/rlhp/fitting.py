@@ -49,6 +49,7 @@ class RewardFitter:
         window: int | None = None,
         norm_segments: int = 500,
         base_error_rate: float = 0.1,
+        labeller_weights: bool = True,
         demo_segments: list[Segment] | None = None,
         demo_pairs: int = 0,
         seed: int = 0,
@@ -61,6 +62,8 @@ class RewardFitter:
         self.norm_segments = norm_segments
         # The paper's ε for every answer; with several labellers, the prior mean of each one's.
         self.base_error_rate = base_error_rate
+        # False: the error rates are estimated and shown, but every answer keeps the base ε.
+        self.labeller_weights = labeller_weights
         self._pairs: list[PairTarget] = []
         self._pair_label: list[int] = []  # for each pair, the index of its label (0, 1, ...)
         self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
@@ -95,6 +98,7 @@ class RewardFitter:
             cfg.fit.val_fraction,
             cfg.label_window,
             base_error_rate=cfg.fit.random_answer_prob,
+            labeller_weights=cfg.fit.labeller_weights,
             demo_segments=demos,
             demo_pairs=round(cfg.labels * cfg.initial_fraction()),
             seed=cfg.seed,
@@ -199,7 +203,7 @@ class RewardFitter:
         if data is None:
             return None
         several = len(set(data.labellers) - {DEMO_LABELLER}) > 1
-        if several and self.error_rates:  # each labeller's ε from the previous fit
+        if several and self.error_rates and self.labeller_weights:  # ε from the previous fit
             base = self.base_error_rate
             rates = np.array([self.error_rates.get(n, base) for n in data.labellers])
             data.error_rate = rates[data.labeller].astype(np.float32)

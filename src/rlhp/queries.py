@@ -14,7 +14,7 @@ from rlhp.selection import (
     select,
 )
 from rlhp.store import Store
-from rlhp.teachers import Teacher
+from rlhp.teachers import Crowd, Teacher
 
 
 class QueryMaker:
@@ -80,11 +80,14 @@ class QueryMaker:
         )
 
 
-def answer_pending(store: Store, teacher: Teacher) -> int:
-    """Let a synthetic or scripted teacher answer every pending query; returns how many."""
+def answer_pending(store: Store, teacher: Teacher | Crowd) -> int:
+    """Let a synthetic or scripted teacher (or a crowd of them) answer every pending query;
+    returns how many queries were answered."""
     n = 0
     for q in store.pending_queries():
         segments = store.get_segments(q.segment_ids)
-        store.add_label(q.id, teacher.judge(segments), teacher.name)
+        who = teacher.answerers(q.id, q.answers_wanted) if isinstance(teacher, Crowd) else [teacher]
+        for member in who:
+            store.add_label(q.id, member.judge(segments), member.name)
         n += 1
     return n

@@ -154,10 +154,55 @@ SIMULATED_TEACHERS: dict[str, dict[str, float]] = {
     "equal": {"equal_threshold": 0.1},
     "myopic": {"gamma": 0.9},
 }
+# A labeller who does not look: left or right with equal chance (the oracle's answer flipped
+# half of the time). Not one of B-Pref's; a crowd's unreliable member (``crowd:oracle,random``).
+SIMULATED_TEACHERS["random"] = {"eps": 0.5}
 # The simulated teachers that rank more than two segments: those without answer noise.
 RANKING_TEACHERS = tuple(
     name for name, noise in SIMULATED_TEACHERS.items() if set(noise) <= {"gamma"}
 )
+
+
+CROWD_PREFIX = "crowd:"
+
+
+@dataclass
+class Crowd:
+    """Several simulated labellers sharing the queries, for studying many-labeller runs.
+
+    ``crowd:oracle,oracle,random`` is three labellers named ``oracle-1``, ``oracle-2`` and
+    ``random-3``. Query ``q`` goes to member ``q mod n``, its further answers (with
+    ``--answers-per-query k``) to the next members in turn, so who answers what does not depend
+    on timing and a resumed run continues the same way.
+    """
+
+    members: list[SimulatedTeacher]
+    name: str = "crowd"
+
+    def answerers(self, query_id: int, answers: int) -> list[SimulatedTeacher]:
+        """The members who answer query ``query_id``, ``answers`` of them."""
+        n = len(self.members)
+        return [self.members[(query_id + j) % n] for j in range(answers)]
+
+
+def parse_crowd(spec: str) -> list[str]:
+    """The member teachers of a ``crowd:A,B,...`` spec.
+
+    Raises:
+        RlhpError: for fewer than two members or one that is not a simulated teacher.
+    """
+    members = [m.strip() for m in spec.removeprefix(CROWD_PREFIX).split(",") if m.strip()]
+    if len(members) < 2:
+        raise RlhpError(
+            f"--teacher {spec}: a crowd has at least two members, e.g. crowd:oracle,random"
+        )
+    unknown = sorted(set(members) - set(SIMULATED_TEACHERS))
+    if unknown:
+        raise RlhpError(
+            f"--teacher {spec}: {', '.join(unknown)} is not a simulated teacher "
+            f"({', '.join(SIMULATED_TEACHERS)})"
+        )
+    return members
 
 
 class TeacherError(RlhpError):
@@ -285,10 +330,20 @@ def load_callable(spec: str) -> Callable[[Segment, Segment], object]:
     return fn
 
 
-def make_teacher(spec: str, rng: np.random.Generator) -> Teacher:
-    """Build a teacher from its command-line name (``oracle``, ``stoc``, ``python:M:F`` …)."""
+def make_teacher(spec: str, rng: np.random.Generator) -> Teacher | Crowd:
+    """Build a teacher from its command-line name (``oracle``, ``stoc``, ``python:M:F``,
+    ``crowd:oracle,random`` …)."""
     if spec in SIMULATED_TEACHERS:
         return SimulatedTeacher(name=spec, rng=rng, **SIMULATED_TEACHERS[spec])
+    if spec.startswith(CROWD_PREFIX):
+        names = parse_crowd(spec)
+        rngs = rng.spawn(len(names))
+        return Crowd(
+            [
+                SimulatedTeacher(name=f"{m}-{i + 1}", rng=r, **SIMULATED_TEACHERS[m])
+                for i, (m, r) in enumerate(zip(names, rngs, strict=True))
+            ]
+        )
     if spec.startswith("python:"):
         limit = float(os.environ.get("RLHP_TEACHER_TIME_LIMIT", TEACHER_TIME_LIMIT_SECONDS))
         return CallableTeacher(load_callable(spec), name=spec, time_limit=limit or None)

@@ -50,7 +50,7 @@ from rlhp.store import Store
 from rlhp.store.backup import scheduled_backup
 from rlhp.store.transfer import seeded_env
 from rlhp.summary import build_summary
-from rlhp.teachers import Teacher, make_teacher
+from rlhp.teachers import Crowd, Teacher, make_teacher
 
 
 @dataclass
@@ -61,7 +61,7 @@ class Plan:
     preset: EnvPreset
     run_dir: Path
     resume: bool
-    teacher: Teacher | None
+    teacher: Teacher | Crowd | None
 
 
 def run_preset(cfg: TrainConfig) -> EnvPreset:
