@@ -175,3 +175,24 @@ def test_crowd_options_are_checked(teacher, extra, message):
     cfg = TrainConfig.for_env("Pendulum-v1", teacher=teacher, **extra)
     with pytest.raises(RlhpError, match=message):
         cfg.validate()
+
+
+def test_a_crowd_trains_and_rlhp_label_status_shows_each_member(tmp_path, capsys):
+    from rlhp.cli import main
+
+    run = tmp_path / "run"
+    args = ["train", "--env", "Pendulum-v1", "--steps", "2400", "--labels", "60", "--sync",
+            "--teacher", "crowd:oracle,random", "--run-dir", str(run), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(["label", str(run), "--status"]) == 0
+    rows = {}
+    for line in capsys.readouterr().out.splitlines():
+        words = line.split()
+        if words and words[0] in ("labellers",):
+            words = words[1:]
+        if words and words[0] in ("oracle-1", "random-2"):
+            rows[words[0]] = [float(w) for w in words[1:]]
+    assert set(rows) == {"oracle-1", "random-2"}
+    assert rows["oracle-1"][0] + rows["random-2"][0] == 60  # every label, by who gave it
+    assert rows["random-2"][2] > rows["oracle-1"][2], "the random member is trusted less"

@@ -98,10 +98,9 @@ def test_a_run_that_ranks_four_clips_stores_rankings_and_learns_from_them(tmp_pa
 def test_ranking_options_are_checked():
     with pytest.raises(RlhpError, match="2 to 6"):
         TrainConfig(clips_per_query=7).validate()
-    with pytest.raises(RlhpError, match="judges pairs only"):
-        TrainConfig(clips_per_query=3, teacher="human").validate()
-    with pytest.raises(RlhpError, match="teachers that rank: oracle, myopic"):
+    TrainConfig(clips_per_query=3, teacher="human").validate()  # the page ranks
+    with pytest.raises(RlhpError, match="teachers that rank: human, oracle, myopic"):
         TrainConfig(clips_per_query=3, teacher="stoc").validate()
-    with pytest.raises(RlhpError, match="several people"):
+    with pytest.raises(RlhpError, match="several labellers"):
         TrainConfig(answers_per_query=2).validate()
     TrainConfig(answers_per_query=2, teacher="human").validate()

@@ -65,7 +65,8 @@ class Client:
         headers: dict[str, str] | None = None,
         token: bool = True,
         content_length: bool = True,
-    ) -> tuple[int, dict[str, str], bytes]:
+    ) -> tuple[int, http.client.HTTPMessage, bytes]:
+        """Status, headers (names in any case) and body."""
         conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=60)
         try:
             conn.putrequest(method, path, skip_accept_encoding=True)
@@ -79,11 +80,11 @@ class Client:
             if body is not None:
                 conn.send(body)
             response = conn.getresponse()
-            return response.status, dict(response.getheaders()), response.read()
+            return response.status, response.headers, response.read()
         finally:
             conn.close()
 
-    def get(self, path: str, **kw) -> tuple[int, dict[str, str], bytes]:
+    def get(self, path: str, **kw) -> tuple[int, http.client.HTTPMessage, bytes]:
         return self.request("GET", path, **kw)
 
     def next(self, labeller: str) -> tuple[int, dict]:
@@ -161,7 +162,8 @@ def test_token_by_query_header_or_page_cookie(client: Client) -> None:
     status, headers, body = client.get(f"/?token={TOKEN}", token=False)
     assert status == 200 and b"Which clip is better?" in body
     cookie = headers["Set-Cookie"].split(";")[0]
-    assert "HttpOnly" in headers["Set-Cookie"] and "SameSite=Strict" in headers["Set-Cookie"]
+    assert "httponly" in headers["Set-Cookie"].lower()
+    assert "samesite=strict" in headers["Set-Cookie"].lower()
     assert headers["Referrer-Policy"] == "no-referrer"
     status, headers, body = client.get("/static/app.js", token=False, headers={"Cookie": cookie})
     assert status == 200 and headers["Content-Type"].startswith("text/javascript")
@@ -202,11 +204,11 @@ def test_page_and_static_files(client: Client) -> None:
 def test_clips_are_served_only_from_the_clips_folder(client: Client, run_dir: Path) -> None:
     status, pair = client.next("ann")
     assert status == 200
-    status, headers, body = client.get(pair["left"]["url"])
+    status, headers, body = client.get(pair["clips"][0]["url"])
     assert status == 200 and headers["Content-Type"] == "image/jpeg" and body[:2] == b"\xff\xd8"
     # The sprite's name carries a hash of the segment's content; its metadata is per segment.
-    meta_url = re.sub(r"-[0-9a-f]{16}\.jpg", ".json", pair["left"]["url"])
-    assert meta_url != pair["left"]["url"]
+    meta_url = re.sub(r"-[0-9a-f]{16}\.jpg", ".json", pair["clips"][0]["url"])
+    assert meta_url != pair["clips"][0]["url"]
     status, _, body = client.get(meta_url)
     assert status == 200 and json.loads(body)["frames"] == 5
     (run_dir / "secret.txt").write_text("secret")
@@ -243,7 +245,7 @@ def test_unsupported_methods_are_405(client: Client) -> None:
 def test_next_leases_answers_and_idempotent_repeats(client: Client, server: LabelServer) -> None:
     status, pair = client.next("ann")
     assert status == 200
-    assert pair["left"]["frames"] == 5 and pair["left"]["kind"] == "render"
+    assert pair["clips"][0]["frames"] == 5 and pair["clips"][0]["kind"] == "render"
     assert client.next("ann")[1]["query_id"] == pair["query_id"], "a reload keeps the same pair"
     assert client.next("bob")[1]["query_id"] != pair["query_id"], "one labeller per lease"
     status, label = client.label(pair["query_id"], "left", "ann")
@@ -324,7 +326,7 @@ def test_unknown_unleased_and_answered_queries_are_rejected(client: Client) -> N
     assert _store_snapshot(client.server) == before
 
 
-def test_a_query_over_more_clips_is_not_shown_and_a_two_clip_answer_to_it_is_422(
+def test_a_query_over_more_clips_is_ranked_and_a_pair_answer_to_it_is_422(
     run_dir: Path,
 ) -> None:
     with Store(run_dir) as store:
@@ -332,19 +334,35 @@ def test_a_query_over_more_clips_is_not_shown_and_a_two_clip_answer_to_it_is_422
         (ranking,) = store.add_queries([ids], None, "random", 0)
     server = start_server(run_dir)
     client = Client(server)
+
+    def rank(tiers, labeller="ann"):
+        body = json.dumps({"query_id": ranking, "ranking": tiers, "labeller": labeller}).encode()
+        status, _, reply = client.request(
+            "POST", "/api/label", body, headers={"Content-Type": "application/json"}
+        )
+        return status, json.loads(reply)
+
     try:
-        shown = set()
-        while True:
-            status, pair = client.next("ann")
-            if status == 204:
-                break
-            shown.add(pair["query_id"])
-            assert client.label(pair["query_id"], "left", "ann")[0] == 200
-        assert ranking not in shown and len(shown) == 3
+        shown = {}
+        while ranking not in shown:  # the oldest first: the pairs, then the ranking
+            status, query = client.next("ann")
+            assert status == 200
+            shown[query["query_id"]] = [c["segment_id"] for c in query["clips"]]
+            if query["query_id"] != ranking:
+                assert client.label(query["query_id"], "left", "ann")[0] == 200
+        assert shown[ranking] == ids and len(shown) == 4
         before = _store_snapshot(server)
         status, reply = client.label(ranking, "left", "ann")
         assert status == 422 and "shows 3 segments" in reply["error"]
+        for bad in [[[0], [1]], [[0, 1], [1, 2]], [[0], [3], [1, 2]], [[]], [[0, 1, 2]] * 7]:
+            assert rank(bad)[0] == 422, bad
+        assert rank([[2], [0, 1]], "bob")[0] == 409, "leased to ann"
         assert _store_snapshot(server) == before
+        status, label = rank([[2], [0, 1]])
+        assert status == 200 and label["ranking"] == [[2], [0, 1]] and label["judgement"] is None
+        with store_of(server) as store:
+            stored = [b for b in store.labels() if b.query_id == ranking]
+            assert [b.judgement for b in stored] == [Judgement.ranking([[2], [0, 1]], 3)]
     finally:
         server.stop()
 
@@ -473,7 +491,12 @@ def test_request_size_and_length_are_bounded(client: Client) -> None:
     big = f'{{"query_id": {qid}, "judgement": "left", "labeller": "ann"{padding}}}'.encode()
     assert client.label(None, None, None, raw=big)[0] == 413
     body = json.dumps({"query_id": qid, "judgement": "left", "labeller": "ann"}).encode()
-    assert client.label(None, None, None, raw=body, content_length=False)[0] == 411
+    # No Content-Length: without a body 411; with one, the body's bytes are no HTTP request
+    # (uvicorn's parser answers 400 before the app sees them). Either way nothing is stored.
+    headers = {"Content-Type": "application/json"}
+    assert client.request("POST", "/api/label", b"", headers, content_length=False)[0] == 411
+    status, _, _ = client.request("POST", "/api/label", body, headers, content_length=False)
+    assert status in (400, 411)
     assert (
         client.label(None, None, None, raw=body, headers={"Content-Type": "text/plain"})[0] == 415
     )
@@ -482,6 +505,7 @@ def test_request_size_and_length_are_bounded(client: Client) -> None:
         "/api/label",
         b"",
         headers={"Content-Length": "-5", "Content-Type": "application/json"},
+        content_length=False,
     )
     assert status == 400
     assert _store_snapshot(client.server) == before
@@ -605,10 +629,16 @@ def test_openapi_describes_every_route(client: Client) -> None:
     spec = json.loads(body)
     assert status == 200 and spec["openapi"].startswith("3.")
     assert set(spec["paths"]) == {
-        "/api/next", "/api/label", "/api/undo", "/api/status", "/clips/{name}", "/openapi.json",
+        "/api/next", "/api/label", "/api/undo", "/api/status", "/clips/{name}",
     }  # fmt: skip
     answer = spec["components"]["schemas"]["Answer"]
-    assert answer["properties"]["judgement"]["enum"] == ["left", "right", "equal", "incomparable"]
+    (pair, _) = answer["properties"]["judgement"]["anyOf"]
+    assert pair["enum"] == ["left", "right", "equal", "incomparable"]
+    assert set(answer["required"]) == {"query_id", "labeller"}
+    # Every route says what it may refuse, the token first.
+    for path, methods in spec["paths"].items():
+        for method, operation in methods.items():
+            assert {"401", "404", "422"} <= set(operation["responses"]), (path, method)
 
 
 @pytest.mark.skipif(shutil.which("st") is None and not Path(sys.executable).with_name("st").exists(),

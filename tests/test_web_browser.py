@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from rlhp.feedback import Judgement
 from rlhp.store import Store
 from rlhp.web.server import LabelServer
 
@@ -122,6 +123,78 @@ def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
             ("left", "tester"),  # the second answer, "right", was taken back and given again
         ]
         assert labels[0].query_id == shown and labels[1].query_id == second != shown
+    finally:
+        store.close()
+        server.stop()
+
+
+def clip_frames(page, n: int) -> list[int | None]:
+    return page.evaluate(
+        "(n) => Array.from({length: n}, (_, i) => {"
+        "  const f = document.getElementById('clip-' + i).dataset.frame;"
+        "  return f === undefined ? null : Number(f); })",
+        n,
+    )
+
+
+def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
+    """Issue 12: a query over four clips is shown as four clips playing in sync; the person
+    orders them by keyboard (best first, = for a tie) and the tiers land in the store."""
+    playwright = pytest.importorskip("playwright.sync_api")
+    from test_web_api import TOKEN, make_run
+
+    make_run(tmp_path, n_segments=4, n_queries=0, steps=12)
+    with Store(tmp_path) as store:
+        ids = [s.id for s in reversed(store.recent_segments(4))]
+        (ranked,) = store.add_queries([ids], None, "random", 48)
+        (pair,) = store.add_queries([ids[:2]], None, "random", 48)
+    server = LabelServer(tmp_path, token=TOKEN, clip_size=96).start()
+    store = Store(tmp_path, create=False)
+    try:
+        with playwright.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page()
+                errors: list[str] = []
+                page.on("pageerror", lambda exc: errors.append(str(exc)))
+                page.goto(server.url)
+                page.wait_for_function(
+                    "() => window.rlhp.current && window.rlhp.current.clips.length === 4",
+                    timeout=60_000,
+                )
+                assert page.inner_text("h1") == "Rank the clips, best first"
+                assert page.is_hidden("#pair-answers") and page.is_visible("#rank-answers")
+                first = clip_frames(page, 4)
+                page.wait_for_timeout(400)
+                later = clip_frames(page, 4)
+                assert None not in first and None not in later
+                assert all(b != a for a, b in zip(first, later, strict=True)), "all four play"
+                assert max(later) - min(later) <= 1, "in sync"
+                assert all(lit_pixels(page, f"clip-{i}") > 100 for i in range(4))
+                # Clip 3 best, clip 1 tied with it, then 4, then 2; a slip (2 too early) is
+                # taken back with Backspace. Enter does nothing until all four are placed.
+                for key in ["3", "=", "1", "2", "Backspace", "4", "Enter"]:
+                    page.keyboard.press(key)
+                assert store.count_labels() == 0
+                assert page.inner_text("#clips").count("tied 1st") == 2
+                page.keyboard.press("2")
+                page.keyboard.press("Enter")
+                wait_for_labels(store, 1)
+                # The next query is a pair: the page switches back to two clips and the arrows.
+                page.wait_for_function(
+                    f"() => window.rlhp.current && window.rlhp.current.query_id === {pair}"
+                    " && !document.getElementById('answer-left').disabled",
+                    timeout=60_000,
+                )
+                assert page.inner_text("h1") == "Which clip is better?"
+                page.keyboard.press("ArrowRight")
+                wait_for_labels(store, 2)
+                assert not errors
+            finally:
+                browser.close()
+        by_query = {b.query_id: b.judgement for b in store.labels()}
+        assert by_query[ranked] == Judgement.ranking([[2, 0], [3], [1]], 4)
+        assert by_query[pair] == Judgement.from_answer("right")
     finally:
         store.close()
         server.stop()

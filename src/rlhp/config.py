@@ -203,12 +203,14 @@ class TrainConfig:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
         if not 2 <= self.clips_per_query <= 6:
             raise RlhpError(f"--clips-per-query must be 2 to 6, got {self.clips_per_query}")
-        ranks = set(crowd) <= set(RANKING_TEACHERS) if crowd else self.teacher in RANKING_TEACHERS
+        if crowd:
+            ranks = set(crowd) <= set(RANKING_TEACHERS)
+        else:  # people rank on the page; of the simulated teachers, those without noise
+            ranks = self.teacher in RANKING_TEACHERS or self.teacher == "human"
         if self.clips_per_query > 2 and not ranks:
             raise RlhpError(
                 f"--clips-per-query {self.clips_per_query}: --teacher {self.teacher} judges "
-                f"pairs only (the page's ranking view is not built yet); teachers that rank: "
-                f"{', '.join(RANKING_TEACHERS)}"
+                f"pairs only; teachers that rank: human, {', '.join(RANKING_TEACHERS)}"
             )
         if self.answers_per_query < 1:
             raise RlhpError(f"--answers-per-query must be positive, got {self.answers_per_query}")

@@ -91,8 +91,12 @@ class QueryTable(StoreBase):
         rows = self._read("SELECT * FROM queries WHERE id=?", (int(query_id),))
         return self._queries(rows)[0] if rows else None
 
-    def pending_queries(self) -> list[Query]:
-        return self._queries(self._read("SELECT * FROM queries WHERE status='pending' ORDER BY id"))
+    def pending_queries(self, limit: int | None = None) -> list[Query]:
+        """The queries still wanting answers, oldest first (at most ``limit``)."""
+        sql = "SELECT * FROM queries WHERE status='pending' ORDER BY id"
+        if limit is not None:
+            return self._queries(self._read(sql + " LIMIT ?", (int(limit),)))
+        return self._queries(self._read(sql))
 
     def count_queries(self, status: str | None = None) -> int:
         if status is None:

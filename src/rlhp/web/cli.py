@@ -11,7 +11,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "label",
         help="serve the labelling page of a run (compare clips, give judgements)",
         description=(
-            "Serve the web page on which people compare pairs of clips of RUN_DIR's agent. "
+            "Serve the web page on which people compare (or rank) clips of RUN_DIR's agent. "
             "Open the printed URL (it carries the access token) in a browser."
         ),
     )
@@ -23,10 +23,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--lease-seconds", type=float, default=120.0,
         help="how long a pair stays with one labeller before it returns to the pool",
     )  # fmt: skip
+    p.add_argument(
+        "--status", action="store_true",
+        help="print the run's labelling status (labels, each labeller's count, agreement and "
+        "estimated reliability) and exit, as `rlhp status RUN_DIR` does",
+    )  # fmt: skip
     p.set_defaults(func=_label)
 
 
 def _label(args: argparse.Namespace) -> int:
+    if args.status:
+        from rlhp.inspection import format_status, run_status
+
+        print(format_status(run_status(args.run_dir)))
+        return 0
     from rlhp.web.server import serve
 
     serve(args.run_dir, host=args.host, port=args.port, token=args.token,

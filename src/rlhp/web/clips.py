@@ -333,6 +333,15 @@ class ClipRenderer:
             self._jobs[segment.id] = job
             return job
 
+    def known(self, segment_id: int) -> Clip | None:
+        """The clip of a segment this renderer has already rendered or found on disk (no
+        segment needed: the page's next query mostly shows clips rendered ahead)."""
+        with self._lock:
+            job = self._jobs.get(int(segment_id))
+        if job is None or not job.done() or job.cancelled() or job.exception() is not None:
+            return None
+        return job.result()
+
     def clip(self, segment: Segment, timeout: float | None = 300.0) -> Clip:
         """The clip of a segment, rendering it now (ahead of everything queued) if needed."""
         return self.submit(segment, PRIORITY_NOW).result(timeout)

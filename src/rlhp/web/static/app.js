@@ -1,4 +1,5 @@
-// The labelling page: shows a pair of clips, sends the labeller's judgement, shows progress.
+// The labelling page: shows a pair of clips (or several to rank), sends the labeller's judgement,
+// shows progress.
 "use strict";
 
 const LABELLER_RE = /^[A-Za-z0-9_.@+ -]{1,64}$/;
@@ -17,7 +18,9 @@ const $ = (id) => document.getElementById(id);
 // The state the page is in; window.rlhp exposes it for the browser test and for curious users.
 const state = {
   labeller: "",
-  current: null,      // {query_id, left, right, labeller}
+  current: null,      // {query_id, clips, labeller}
+  ranking: [],        // while ranking: the tiers placed so far, best first (positions)
+  tieNext: false,     // the next clip placed joins the last tier
   busy: false,
   answered: 0,
   players: {},        // canvas id -> {image, clip, frame}
@@ -117,11 +120,58 @@ function enableAnswers(on) {
   for (const button of document.querySelectorAll(".answers button")) {
     button.disabled = !on;
   }
+  if (on && isRanking()) {
+    updateRanking();
+  }
+}
+
+function isRanking() {
+  return state.current !== null && state.current.clips.length > 2;
+}
+
+function figure(canvasId, caption, size) {
+  const fig = document.createElement("figure");
+  fig.className = "clip";
+  const canvas = document.createElement("canvas");
+  canvas.id = canvasId;
+  canvas.width = canvas.height = size;
+  canvas.setAttribute("aria-label", caption);
+  const cap = document.createElement("figcaption");
+  cap.textContent = caption;
+  fig.append(canvas, cap);
+  return fig;
+}
+
+// Two canvases "left" and "right" for a pair; "clip-0" … for a query to rank, each with its key.
+function layout(n) {
+  const section = $("clips");
+  const ids = n === 2 ? ["left", "right"] : Array.from({ length: n }, (_, i) => "clip-" + i);
+  const have = Array.from(section.querySelectorAll("canvas"), (c) => c.id);
+  if (have.join() !== ids.join()) {
+    for (const id of have) {
+      stop(id);
+    }
+    section.replaceChildren(...ids.map((id, i) => {
+      const fig = figure(id, n === 2 ? id : "press " + (i + 1), 256);
+      if (n > 2) {
+        fig.addEventListener("click", () => place(i));
+      }
+      return fig;
+    }));
+  }
+  section.classList.toggle("many", n > 2);
+  $("pair-answers").hidden = n > 2;
+  $("rank-answers").hidden = n === 2;
+  document.querySelector("h1").textContent =
+    n === 2 ? "Which clip is better?" : "Rank the clips, best first";
+  return ids;
 }
 
 async function loadNext() {
   enableAnswers(false);
   state.current = null;
+  state.ranking = [];
+  state.tieNext = false;
   const labeller = state.labeller;
   let response;
   try {
@@ -132,34 +182,106 @@ async function loadNext() {
     return;
   }
   if (response.status === 204) {
-    stop("left");
-    stop("right");
-    say("No pairs waiting right now; the run will ask for more soon.");
+    for (const canvas of $("clips").querySelectorAll("canvas")) {
+      stop(canvas.id);
+    }
+    say("No clips waiting right now; the run will ask for more soon.");
     setTimeout(loadNext, RETRY_EMPTY_MS);
     return;
   }
   if (!response.ok) {
     const body = await response.json().catch(() => ({}));
-    say("Could not get a pair: " + (body.error || response.status) + "; trying again…", true);
+    say("Could not get clips: " + (body.error || response.status) + "; trying again…", true);
     setTimeout(loadNext, RETRY_EMPTY_MS * 2);
     return;
   }
-  const pair = await response.json();
+  const query = await response.json();
   try {
-    const [left, right] = await Promise.all([loadClip(pair.left), loadClip(pair.right)]);
-    show("left", pair.left, left);
-    show("right", pair.right, right);
+    const images = await Promise.all(query.clips.map(loadClip));
+    const ids = layout(query.clips.length);
+    ids.forEach((id, i) => show(id, query.clips[i], images[i]));
   } catch (err) {
     say("Could not load the clips; trying again…", true);
     setTimeout(loadNext, RETRY_EMPTY_MS);
     return;
   }
-  state.current = Object.assign({ labeller }, pair);
-  say("Which clip is better? Use the buttons or the arrow keys.");
+  state.current = Object.assign({ labeller }, query);
+  if (isRanking()) {
+    say("Press the number of the best clip, then the next best, … (= before a number: tied " +
+        "with the last). Enter sends; or click the clips in order.");
+  } else {
+    say("Which clip is better? Use the buttons or the arrow keys.");
+  }
   enableAnswers(true);
 }
 
-async function answer(judgement) {
+// -- ranking -------------------------------------------------------------------------------
+
+function placed() {
+  return state.ranking.flat();
+}
+
+function place(position) {
+  if (!isRanking() || state.busy || placed().includes(position) ||
+      position >= state.current.clips.length) {
+    return;
+  }
+  if (state.tieNext && state.ranking.length > 0) {
+    state.ranking[state.ranking.length - 1].push(position);
+  } else {
+    state.ranking.push([position]);
+  }
+  state.tieNext = false;
+  updateRanking();
+}
+
+function takeBack() {
+  const last = state.ranking[state.ranking.length - 1];
+  if (!last) {
+    return false;
+  }
+  last.pop();
+  if (last.length === 0) {
+    state.ranking.pop();
+  }
+  state.tieNext = false;
+  updateRanking();
+  return true;
+}
+
+function ordinal(k) {
+  return k + (k === 1 ? "st" : k === 2 ? "nd" : k === 3 ? "rd" : "th");
+}
+
+function updateRanking() {
+  const n = state.current.clips.length;
+  let rank = 1;
+  const rankOf = {};
+  for (const tier of state.ranking) {
+    for (const p of tier) {
+      rankOf[p] = (tier.length > 1 ? "tied " : "") + ordinal(rank);
+    }
+    rank += tier.length;
+  }
+  for (let i = 0; i < n; i++) {
+    const fig = $("clip-" + i).parentElement;
+    fig.classList.toggle("placed", i in rankOf);
+    const caption = fig.querySelector("figcaption");
+    caption.replaceChildren();
+    const badge = document.createElement("span");
+    badge.className = "rank";
+    badge.textContent = rankOf[i] || "";
+    caption.append(badge, "press " + (i + 1));
+  }
+  $("rank-submit").disabled = placed().length !== n;
+  $("rank-back").disabled = state.ranking.length === 0;
+  $("rank-tie").disabled = state.ranking.length === 0;
+  $("rank-tie").classList.toggle("on", state.tieNext);
+}
+
+// -- answers -------------------------------------------------------------------------------
+
+async function send(answerFields) {
   const current = state.current;
   if (!current || state.busy) {
     return;
@@ -171,19 +293,20 @@ async function answer(judgement) {
     const response = await api("/api/label", {
       method: "POST",
       headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({
-        query_id: current.query_id, judgement, labeller: current.labeller,
-      }),
+      body: JSON.stringify(Object.assign(
+        { query_id: current.query_id, labeller: current.labeller }, answerFields)),
     });
     if (response.ok) {
       const saved = await response.json();
       state.answered += 1;
       showUndo({ label_id: saved.label_id, labeller: current.labeller });
       refreshStatus();
+      state.busy = false;
       await loadNext();
     } else if (response.status === 404 || response.status === 409) {
       const body = await response.json().catch(() => ({}));
-      say("That pair was no longer yours (" + (body.error || response.status) + "). Next one…");
+      say("Those clips were no longer yours (" + (body.error || response.status) + "). Next…");
+      state.busy = false;
       await loadNext();
     } else {
       const body = await response.json().catch(() => ({}));
@@ -195,6 +318,16 @@ async function answer(judgement) {
     enableAnswers(true);
   } finally {
     state.busy = false;
+  }
+}
+
+function answer(judgement) {
+  return send({ judgement });
+}
+
+function submitRanking() {
+  if (isRanking() && placed().length === state.current.clips.length) {
+    return send({ ranking: state.ranking.map((tier) => tier.slice()) });
   }
 }
 
@@ -278,10 +411,10 @@ async function undo() {
     const body = await response.json().catch(() => ({}));
     if (response.ok) {
       state.answered = Math.max(0, state.answered - 1);
-      say("Taken back: here is that pair again.");
+      say("Taken back: here are those clips again.");
       refreshStatus();
       state.busy = false;
-      await loadNext();  // the server leased the pair to us again
+      await loadNext();  // the server leased that query to us again
       return;
     }
     say("Cannot undo: " + (body.error || response.status), true);
@@ -294,12 +427,20 @@ async function undo() {
 
 function setupAnswers() {
   $("undo").addEventListener("click", undo);
-  for (const button of document.querySelectorAll(".answers button")) {
+  for (const button of document.querySelectorAll("#pair-answers button")) {
     button.addEventListener("click", () => answer(button.dataset.judgement));
   }
+  $("rank-tie").addEventListener("click", () => { state.tieNext = !state.tieNext; updateRanking(); });
+  $("rank-back").addEventListener("click", takeBack);
+  $("rank-incomparable").addEventListener("click", () => answer("incomparable"));
+  $("rank-submit").addEventListener("click", submitRanking);
   document.addEventListener("keydown", (event) => {
     if (event.target instanceof HTMLInputElement || event.altKey || event.ctrlKey ||
         event.metaKey) {
+      return;
+    }
+    if (isRanking() && onRankingKey(event.key)) {
+      event.preventDefault();
       return;
     }
     if (event.key === "u" || event.key === "Backspace") {
@@ -307,12 +448,36 @@ function setupAnswers() {
       undo();
       return;
     }
-    const judgement = KEYS[event.key];
+    const judgement = !isRanking() && KEYS[event.key];
     if (judgement) {
       event.preventDefault();
       answer(judgement);
     }
   });
+}
+
+// Keys while ranking: 1…K place that clip next, = ties the next one with the last, Backspace
+// takes the last placement back (with none placed, it undoes the previous answer), Enter sends,
+// 0 or ↓ answers "can't tell". Returns whether the key was used.
+function onRankingKey(key) {
+  const n = state.current.clips.length;
+  if (/^[1-6]$/.test(key) && Number(key) <= n) {
+    place(Number(key) - 1);
+  } else if (key === "=") {
+    state.tieNext = state.ranking.length > 0;
+    updateRanking();
+  } else if (key === "Backspace") {
+    if (!takeBack()) {
+      undo();
+    }
+  } else if (key === "Enter") {
+    submitRanking();
+  } else if (key === "0" || key === "ArrowDown") {
+    answer("incomparable");
+  } else {
+    return false;
+  }
+  return true;
 }
 
 setupLabeller();

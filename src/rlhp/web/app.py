@@ -1,0 +1,473 @@
+"""The labelling server's HTTP layer: a FastAPI application over one :class:`LabelServer`.
+
+The request and response models below are the API's contract: FastAPI validates every request
+against them and describes them at ``/openapi.json``. Two pure-ASGI layers wrap the routes:
+
+* the **gate** checks the run's token (or an invitation's) before anything else, so that a
+  request without one learns nothing, not even whether a path exists; it bounds request bodies
+  (a ``Content-Length`` is required, at most :data:`MAX_BODY_BYTES`) and insists on JSON for
+  answers (which also keeps other sites' forms from posting with the page's cookie);
+* every response carries the security headers (no referrer: the token travels in the URL; a
+  content policy that allows only this origin).
+
+Handlers are plain functions: Starlette runs them in its thread pool, and each one is a few
+SQLite statements (or waits for a clip the renderer is drawing). Errors are ``{"error": "..."}``
+with the status saying which kind.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import TYPE_CHECKING, Annotated, Any, Literal
+
+from fastapi import FastAPI, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import HTMLResponse, JSONResponse, Response
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
+from starlette.datastructures import Headers, QueryParams
+from starlette.exceptions import HTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from rlhp.feedback import TWO_CLIP_ANSWERS, Judgement
+from rlhp.store import (
+    AlreadyAnswered,
+    InvalidJudgement,
+    LabelRejected,
+    NotLeased,
+    TooLateToUndo,
+    UnknownQuery,
+)
+
+if TYPE_CHECKING:
+    from rlhp.web.server import LabelServer
+
+log = logging.getLogger(__name__)
+
+MAX_BODY_BYTES = 16 * 1024
+LABELLER_PATTERN = r"^[A-Za-z0-9_.@+ -]{1,64}$"
+MAX_SQLITE_INT = 2**63 - 1
+TOKEN_HEADER = "X-Rlhp-Token"
+# How long after an answer the page may take it back.
+UNDO_SECONDS = 30.0
+STATIC_TYPES = {"app.js": "text/javascript; charset=utf-8", "style.css": "text/css; charset=utf-8"}
+SECURITY_HEADERS = {
+    "X-Content-Type-Options": "nosniff",
+    # The token travels in the page's URL: never send it on as a referrer.
+    "Referrer-Policy": "no-referrer",
+    "Content-Security-Policy": (
+        "default-src 'self'; img-src 'self' blob: data:; style-src 'self'; "
+        "script-src 'self'; connect-src 'self'; frame-ancestors 'none'"
+    ),
+    "X-Frame-Options": "DENY",
+}
+# Paths that take a JSON body.
+_JSON_POSTS = {"/api/label", "/api/undo"}
+# How each of the store's refusals reaches the page.
+_REJECTED_STATUS: dict[type[LabelRejected], int] = {
+    UnknownQuery: 404,
+    InvalidJudgement: 422,
+    AlreadyAnswered: 409,
+    NotLeased: 409,
+    TooLateToUndo: 409,
+}
+
+Labeller = Annotated[
+    str,
+    Field(
+        pattern=LABELLER_PATTERN,
+        description="who answers (a name or an anonymous id), 1-64 of letters, digits, space "
+        "and _ . @ + -; recorded with every label. With an invitation's token the server "
+        "uses the invitation's name instead.",
+    ),
+]
+Id = Annotated[StrictInt, Field(ge=1, le=MAX_SQLITE_INT)]
+Position = Annotated[StrictInt, Field(ge=0, le=5)]
+
+
+class Error(BaseModel):
+    error: str
+
+
+class Clip(BaseModel):
+    """A clip as a JPEG sprite sheet: ``frames`` tiles of width×height, ``columns`` per row."""
+
+    name: str
+    url: str
+    segment_id: int
+    frames: int = Field(ge=1)
+    fps: float
+    width: int
+    height: int
+    columns: int
+    kind: Literal["render", "pixels", "plot"]
+    env_step: int
+
+
+class LeasedQuery(BaseModel):
+    """A query leased to you: its clips in the order shown (two: a pair; more: rank them)."""
+
+    model_config = ConfigDict(title="Query")
+
+    query_id: int
+    clips: list[Clip] = Field(min_length=2, max_length=6)
+    answers_wanted: int
+    lease_seconds: float
+
+
+class Answer(BaseModel):
+    """An answer: ``judgement`` for a pair (or "incomparable" for any query), or ``ranking``:
+    the positions of the clips shown (0 first) in tiers, best first, equal ones in one tier."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    query_id: Id
+    labeller: Labeller
+    judgement: Literal[TWO_CLIP_ANSWERS] | None = None  # type: ignore[valid-type]
+    ranking: list[Annotated[list[Position], Field(min_length=1, max_length=6)]] | None = Field(
+        default=None, min_length=1, max_length=6, examples=[[[2], [0, 3], [1]]]
+    )
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Answer:
+        if (self.judgement is None) == (self.ranking is None):
+            raise ValueError("send either judgement (a pair) or ranking (tiers of positions)")
+        return self
+
+
+class Label(BaseModel):
+    """A stored answer."""
+
+    label_id: int
+    query_id: int
+    judgement: str | None = Field(description="the pair answer; null for a ranking")
+    ranking: list[list[int]] = Field(description="the tiers, best first (empty: can't tell)")
+    labeller: str
+    created: float
+
+
+class Undo(BaseModel):
+    """Take back your own answer, within :data:`UNDO_SECONDS` of giving it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    label_id: Id
+    labeller: Labeller
+
+
+class Undone(BaseModel):
+    label_id: int
+    query_id: int
+
+
+class RewardModelStatus(BaseModel):
+    version: int
+    n_labels: int
+    val_accuracy: float | None
+
+
+class LabellerStanding(BaseModel):
+    labeller: str
+    labels: int
+    agreement: float | None = None
+    error_rate: float | None = None
+
+
+class Status(BaseModel):
+    """Progress of the run as the page shows it."""
+
+    env_id: str | None
+    labels: int
+    your_labels: int | None
+    labels_due: int | None
+    labels_budget: int | None
+    env_steps: int
+    pending_queries: int
+    active_leases: int
+    reward_model: RewardModelStatus | None
+    policy_clip: Clip | None
+    instructions: str
+    lease_seconds: float
+    labellers: list[LabellerStanding]
+    you: str | None = Field(description="the name an invitation's token stands for")
+
+
+def _error(description: str) -> dict[str, Any]:
+    return {"model": Error, "description": description}
+
+
+# What any route may answer besides its own success.
+COMMON_RESPONSES: dict[int | str, dict[str, Any]] = {
+    400: _error("the request is not well-formed HTTP or JSON"),
+    401: _error("no valid token (the run's, or an invitation's)"),
+    404: _error("no such page, file or query"),
+    405: _error("that method is not allowed here"),
+    411: _error("a request body needs a Content-Length"),
+    413: _error(f"the body is larger than {MAX_BODY_BYTES} bytes"),
+    415: _error("the body must be application/json"),
+    422: _error("the request does not fit the API (see the message)"),
+    503: _error("the server is at its connection limit; try again"),
+}
+
+
+def build_app(server: LabelServer) -> FastAPI:
+    """The labelling page and API of ``server``'s run directory."""
+    app = FastAPI(
+        title="rlhp labelling API",
+        version="2",
+        description=(
+            "Lease queries (pairs or sets of clips of the agent's behaviour), answer them, "
+            "follow the run's progress. Every request needs the run's token or an "
+            f"invitation's: `?token=`, an `{TOKEN_HEADER}` header, or the page's cookie."
+        ),
+        docs_url=None,  # Swagger UI loads its script from a CDN: not on a labelling machine
+        redoc_url=None,
+        responses=COMMON_RESPONSES,
+    )
+    app.add_exception_handler(HTTPException, _http_error)
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    _add_routes(app, server)
+    app.add_middleware(_Gate, server=server)
+    return app
+
+
+def _add_routes(app: FastAPI, server: LabelServer) -> None:
+    def invited(request: Request) -> str | None:
+        return request.scope["state"].get("invited")
+
+    def labeller_of(request: Request, claimed: str | None) -> str:
+        name = invited(request) or claimed
+        if name is None:
+            raise HTTPException(422, "labeller is needed (?labeller=NAME)")
+        return name
+
+    @app.get("/", include_in_schema=False)
+    @app.get("/index.html", include_in_schema=False)
+    def page(request: Request) -> Response:
+        body = (server.static_dir / "index.html").read_bytes()
+        response = HTMLResponse(body, headers={"Cache-Control": "no-store"})
+        if request.query_params.get("token"):
+            response.set_cookie(
+                server.cookie_name, server.token, httponly=True, samesite="strict", path="/"
+            )
+        return response
+
+    @app.get("/static/{name}", include_in_schema=False)
+    def static(name: str) -> Response:
+        # Only the files named in STATIC_TYPES exist; no other path can reach the disk.
+        if name not in STATIC_TYPES:
+            raise HTTPException(404, "no such file")
+        return Response((server.static_dir / name).read_bytes(), media_type=STATIC_TYPES[name])
+
+    @app.get(
+        "/api/next",
+        response_model=LeasedQuery,
+        responses={204: {"description": "no query is waiting for you now"}},
+        summary="Lease the next query for a labeller",
+    )
+    def next_query(
+        request: Request,
+        labeller: Annotated[str | None, Query(pattern=LABELLER_PATTERN)] = None,
+    ) -> Any:
+        found = server.next_query(labeller_of(request, labeller))
+        if found is None:
+            return Response(status_code=204, headers={"Cache-Control": "no-store"})
+        return _no_store(found)
+
+    @app.post(
+        "/api/label",
+        response_model=Label,
+        responses={409: _error("not leased to you, or already answered otherwise")},
+        summary="Answer a leased query (idempotent: the same answer again changes nothing)",
+    )
+    def label(request: Request, answer: Answer) -> Any:
+        labeller = invited(request) or answer.labeller
+        judgement = _judgement(server, answer)
+        try:
+            stored = server.store.add_label(answer.query_id, judgement, labeller, True)
+        except LabelRejected as exc:
+            raise HTTPException(_rejected_status(exc), str(exc)) from None
+        server.wake()
+        return _no_store(
+            {
+                "label_id": stored.id,
+                "query_id": stored.query_id,
+                "judgement": stored.judgement.answer,
+                "ranking": [list(t) for t in stored.judgement.tiers],
+                "labeller": stored.labeller,
+                "created": stored.created,
+            }
+        )
+
+    @app.post(
+        "/api/undo",
+        response_model=Undone,
+        responses={409: _error("not your answer, or too late to take it back")},
+        summary=f"Take back your own answer within {UNDO_SECONDS:.0f} s",
+    )
+    def undo(request: Request, body: Undo) -> Any:
+        labeller = invited(request) or body.labeller
+        try:
+            query_id = server.store.undo_label(
+                body.label_id, labeller, UNDO_SECONDS, server.lease_seconds
+            )
+        except LabelRejected as exc:
+            raise HTTPException(_rejected_status(exc), str(exc)) from None
+        server.wake()
+        return _no_store({"label_id": body.label_id, "query_id": query_id})
+
+    @app.get("/api/status", response_model=Status, summary="The run's progress")
+    def status(
+        request: Request,
+        labeller: Annotated[str | None, Query(pattern=LABELLER_PATTERN)] = None,
+    ) -> Any:
+        you = invited(request)
+        return _no_store({**server.status(you or labeller), "you": you})
+
+    @app.get(
+        "/clips/{name}",
+        responses={200: {"content": {"image/jpeg": {}, "application/json": {}}}},
+        response_class=Response,
+        summary="A rendered clip (only files the server rendered into RUN_DIR/clips/)",
+    )
+    def clip(name: str) -> Response:
+        path = server.clip_path(name)
+        if path is None:
+            raise HTTPException(404, "no such clip")
+        kind = "image/jpeg" if name.endswith(".jpg") else "application/json"
+        # A sprite's name is its segment's id and content digest: what it names never changes.
+        headers = {"Cache-Control": "private, max-age=86400, immutable"}
+        return Response(path.read_bytes(), media_type=kind, headers=headers)
+
+
+def _judgement(server: LabelServer, answer: Answer) -> Judgement:
+    """The judgement an answer stands for, over as many clips as its query shows."""
+    if answer.judgement == "incomparable" or answer.ranking is not None:
+        query = server.store.get_query(answer.query_id)
+        if query is None:
+            raise HTTPException(404, f"unknown query {answer.query_id}")
+        n = len(query.segment_ids)
+        if answer.ranking is None:
+            return Judgement.cannot_tell(n)
+        try:
+            return Judgement.ranking(answer.ranking, n)
+        except ValueError as exc:
+            raise HTTPException(422, f"query {answer.query_id}: {exc}") from None
+    return Judgement.from_answer(str(answer.judgement))
+
+
+def _no_store(payload: dict[str, Any]) -> JSONResponse:
+    return JSONResponse(payload, headers={"Cache-Control": "no-store"})
+
+
+def _rejected_status(exc: LabelRejected) -> int:
+    for kind, status in _REJECTED_STATUS.items():
+        if isinstance(exc, kind):
+            return status
+    return 409
+
+
+async def _http_error(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, HTTPException)
+    message = exc.detail
+    if exc.status_code == 404 and message == "Not Found":
+        message = f"no such page: {request.url.path}"
+    elif exc.status_code == 405 and message == "Method Not Allowed":
+        message = f"{request.method} is not allowed here"
+    return JSONResponse({"error": message}, exc.status_code, headers=exc.headers)
+
+
+async def _validation_error(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, RequestValidationError)
+    errors = exc.errors()
+    if any(e.get("type") == "json_invalid" for e in errors):
+        return JSONResponse({"error": "the body must be JSON"}, 400)
+    first = errors[0] if errors else {}
+    where = ".".join(str(p) for p in first.get("loc", ()) if p not in ("body", "query"))
+    message = str(first.get("msg", "invalid request")).removeprefix("Value error, ")
+    if "labeller" in where:
+        message = "labeller must be 1–64 characters of letters, digits, space and _ . @ + -"
+    return JSONResponse({"error": f"{where}: {message}" if where else message}, 422)
+
+
+class _Gate:
+    """Token check, body bounds and security headers around every request (pure ASGI)."""
+
+    def __init__(self, app: ASGIApp, server: LabelServer) -> None:
+        self.app = app
+        self.server = server
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        started = False
+
+        async def send_secured(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+                headers = message.setdefault("headers", [])
+                have = {k.lower() for k, _ in headers}
+                for name, value in SECURITY_HEADERS.items():
+                    if name.lower().encode() not in have:
+                        headers.append((name.lower().encode(), value.encode()))
+            await send(message)
+
+        headers = Headers(scope=scope)
+        refusal = self._refusal(scope, headers)
+        if refusal is not None:
+            status, message = refusal
+            await _send_error(send_secured, status, message)
+            return
+        try:
+            await self.app(scope, receive, send_secured)
+        except Exception:
+            log.exception("error answering %s %s", scope["method"], scope["path"])
+            if not started:
+                await _send_error(send_secured, 500, "internal error (see the server's log)")
+
+    def _refusal(self, scope: Scope, headers: Headers) -> tuple[int, str] | None:
+        offered = [headers.get(TOKEN_HEADER)]
+        offered += QueryParams(scope.get("query_string", b"")).getlist("token")
+        for part in headers.get("cookie", "").split(";"):
+            name, _, value = part.strip().partition("=")
+            if name == self.server.cookie_name:
+                offered.append(value)
+        who = self.server.authorise([o for o in offered if o])
+        if who is False:
+            return 401, "a valid access token is needed (open the URL the run printed)"
+        scope.setdefault("state", {})["invited"] = who
+        if scope["method"] == "POST" and scope["path"] in _JSON_POSTS:
+            if headers.get("transfer-encoding"):
+                return 411, "send the body with a Content-Length, not chunked"
+            length = headers.get("content-length")
+            if length is None:
+                return 411, "a Content-Length is needed"
+            if not length.isdigit():
+                return 400, "bad Content-Length"
+            if int(length) > MAX_BODY_BYTES:
+                return 413, f"the body is larger than {MAX_BODY_BYTES} bytes"
+            kind = headers.get("content-type", "").split(";")[0].strip().lower()
+            if kind != "application/json":
+                return 415, "send the request as application/json"
+        return None
+
+
+async def _send_error(send: Send, status: int, message: str) -> None:
+    body = json.dumps({"error": message}).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"cache-control", b"no-store"),
+                # The body was not read: the connection cannot carry another request.
+                (b"connection", b"close"),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
