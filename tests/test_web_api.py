@@ -704,6 +704,20 @@ def test_an_invitation_decides_who_labels_whatever_name_is_sent(run_dir: Path, c
         assert status == 200 and reply["labeller"] == "ann"
         status, _, body = client.request("GET", "/api/status", headers=as_ann, token=False)
         assert json.loads(body)["you"] == "ann" and json.loads(body)["your_labels"] == 1
+        # The page opened from ann's link keeps ann's token in its cookie (not the run's), and
+        # ann's token wins over a cookie of the run's token left from an earlier visit.
+        _, headers, _ = client.request("GET", f"/?token={ann_token}", token=False)
+        ann_cookie = headers["Set-Cookie"].split(";")[0]
+        assert ann_token in ann_cookie
+        status, _, body = client.request(
+            "GET", "/api/status", headers={"Cookie": ann_cookie}, token=False
+        )
+        assert json.loads(body)["you"] == "ann"
+        _, headers, _ = client.request("GET", f"/?token={TOKEN}", token=False)
+        run_cookie = headers["Set-Cookie"].split(";")[0]
+        both = {**as_ann, "Cookie": run_cookie}
+        status, _, body = client.request("GET", "/api/status", headers=both, token=False)
+        assert json.loads(body)["you"] == "ann"
         # An invitation made while the server runs works at once; a made-up token does not.
         assert main(["invite", str(run_dir), "bob"]) == 0
         bob_token = re.search(r"token=([\w-]+)", capsys.readouterr().out).group(1)

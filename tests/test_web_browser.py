@@ -148,6 +148,14 @@ def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
         ids = [s.id for s in reversed(store.recent_segments(4))]
         (ranked,) = store.add_queries([ids], None, "random", 48)
         (pair,) = store.add_queries([ids[:2]], None, "random", 48)
+        # Two people labelled before, and the reward model rated them: the page lists them.
+        done = store.add_queries([ids[2:], ids[1:3]], None, "random", 48)
+        store.add_label(done[0], Judgement.from_answer("left"), "ann")
+        store.add_label(done[1], Judgement.from_answer("right"), "bob")
+        store.add_model_version("reward-v00001.pt", 2, {"labellers": [
+            {"labeller": "ann", "answers": 1, "agreement": 1.0, "error_rate": 0.08},
+            {"labeller": "bob", "answers": 1, "agreement": 0.0, "error_rate": 0.61},
+        ]})  # fmt: skip
     server = LabelServer(tmp_path, token=TOKEN, clip_size=96).start()
     store = Store(tmp_path, create=False)
     try:
@@ -171,15 +179,20 @@ def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
                 assert all(b != a for a, b in zip(first, later, strict=True)), "all four play"
                 assert max(later) - min(later) <= 1, "in sync"
                 assert all(lit_pixels(page, f"clip-{i}") > 100 for i in range(4))
+                page.wait_for_function(
+                    "() => !document.getElementById('labellers-box').hidden", timeout=30_000
+                )
+                table = page.inner_text("#labellers-table")
+                assert "bob\t1\t0.00\t0.61" in table and "ann\t1\t1.00\t0.08" in table
                 # Clip 3 best, clip 1 tied with it, then 4, then 2; a slip (2 too early) is
                 # taken back with Backspace. Enter does nothing until all four are placed.
                 for key in ["3", "=", "1", "2", "Backspace", "4", "Enter"]:
                     page.keyboard.press(key)
-                assert store.count_labels() == 0
+                assert store.count_labels() == 2
                 assert page.inner_text("#clips").count("tied 1st") == 2
                 page.keyboard.press("2")
                 page.keyboard.press("Enter")
-                wait_for_labels(store, 1)
+                wait_for_labels(store, 3)
                 # The next query is a pair: the page switches back to two clips and the arrows.
                 page.wait_for_function(
                     f"() => window.rlhp.current && window.rlhp.current.query_id === {pair}"
@@ -188,7 +201,7 @@ def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
                 )
                 assert page.inner_text("h1") == "Which clip is better?"
                 page.keyboard.press("ArrowRight")
-                wait_for_labels(store, 2)
+                wait_for_labels(store, 4)
                 assert not errors
             finally:
                 browser.close()

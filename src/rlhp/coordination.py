@@ -33,7 +33,7 @@ from rlhp.segments import Segment
 from rlhp.selection import make_selector
 from rlhp.status import StatusLine
 from rlhp.store import Store
-from rlhp.teachers import Teacher
+from rlhp.teachers import Crowd, Teacher
 from rlhp.workers import Workers
 
 # In the asynchronous mode the policy hands over its segments, reports its step count and
@@ -117,7 +117,7 @@ class Coordinator:
 class SyncCoordinator(Coordinator):
     """Asking and fitting in this process, in rounds between rollouts (deterministic)."""
 
-    def __init__(self, *args: Any, teacher: Teacher | None, host: str, port: int) -> None:
+    def __init__(self, *args: Any, teacher: Teacher | Crowd | None, host: str, port: int) -> None:
         super().__init__(*args)
         cfg = self.cfg
         maker = QueryMaker(

@@ -246,9 +246,10 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
     def page(request: Request) -> Response:
         body = (server.static_dir / "index.html").read_bytes()
         response = HTMLResponse(body, headers={"Cache-Control": "no-store"})
-        if request.query_params.get("token"):
+        token = request.query_params.get("token")
+        if token and server.authorise([token]) is not False:  # the run's, or an invitation's
             response.set_cookie(
-                server.cookie_name, server.token, httponly=True, samesite="strict", path="/"
+                server.cookie_name, token, httponly=True, samesite="strict", path="/"
             )
         return response
 

@@ -237,13 +237,14 @@ class LabelServer:
         return f"rlhp_token_{self.port}"
 
     def authorise(self, offered: list[str]) -> str | None | bool:
-        """Who the offered tokens let in: ``None`` for the run's own token (the page asks for a
-        name), an invitation's labeller name (:mod:`rlhp.web.invitations`), ``False`` for none."""
+        """Who the offered tokens (header, then query, then cookie) let in: ``None`` for the
+        run's own token (the page asks for a name), an invitation's labeller name
+        (:mod:`rlhp.web.invitations`), ``False`` for none. The first valid token decides, so a
+        page opened with an invitation link is that labeller's whatever cookie the browser has."""
         expected = self.token.encode()
         for candidate in offered:
             if hmac.compare_digest(candidate.encode("utf-8", "replace"), expected):
                 return None
-        for candidate in offered:
             invited = self.invitations.labeller(candidate)
             if invited is not None:
                 return invited
@@ -277,7 +278,7 @@ class LabelServer:
 
     def query_clips(self, query: Query) -> list[Clip]:
         """The clips of a query's segments in the order shown, rendering any not ready yet."""
-        clips = {i: self.renderer.known(i) for i in query.segment_ids}
+        clips: dict[int, Clip | None] = {i: self.renderer.known(i) for i in query.segment_ids}
         missing = [i for i, clip in clips.items() if clip is None]
         if missing:  # read from the store only the segments still to render (or to find)
             self._refresh_env_id()
@@ -288,7 +289,7 @@ class LabelServer:
             for job in jobs:
                 clip = job.result(timeout=300)
                 clips[clip.segment_id] = clip
-        return [clips[i] for i in query.segment_ids]
+        return [clip for i in query.segment_ids if (clip := clips[i]) is not None]
 
     def _render_ahead_loop(self) -> None:
         """Keep the clips of the next pending queries (and of the current policy) rendered."""

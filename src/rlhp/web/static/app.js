@@ -271,7 +271,7 @@ function updateRanking() {
     const badge = document.createElement("span");
     badge.className = "rank";
     badge.textContent = rankOf[i] || "";
-    caption.append(badge, "press " + (i + 1));
+    caption.append(badge, (rankOf[i] ? " · " : "") + "press " + (i + 1));
   }
   $("rank-submit").disabled = placed().length !== n;
   $("rank-back").disabled = state.ranking.length === 0;
@@ -367,6 +367,7 @@ async function refreshStatus() {
   } else if (model) {
     text("accuracy", "model " + model.version + ", not measured yet");
   }
+  showLabellers(status.labellers || []);
   const clip = status.policy_clip;
   if (clip && clip.segment_id !== state.policySegment) {
     try {
@@ -378,6 +379,25 @@ async function refreshStatus() {
       // The next status poll tries again.
     }
   }
+}
+
+// Everyone who labelled this run: their count, and (with several labellers, once the reward
+// model measured it) how often it agrees with them and their estimated error rate.
+function showLabellers(rows) {
+  $("labellers-box").hidden = rows.length < 2;
+  const cell = (value, digits) =>
+    value === null || value === undefined ? "–" : Number(value).toFixed(digits);
+  $("labellers-table").tBodies[0].replaceChildren(...rows.map((row) => {
+    const tr = document.createElement("tr");
+    tr.classList.toggle("you", row.labeller === state.labeller);
+    for (const value of [row.labeller, String(row.labels), cell(row.agreement, 2),
+                         cell(row.error_rate, 2)]) {
+      const td = document.createElement("td");
+      td.textContent = value;
+      tr.append(td);
+    }
+    return tr;
+  }));
 }
 
 // The server takes an answer back for this long after it was given (UNDO_SECONDS).
