@@ -287,9 +287,9 @@ class LabelServer:
                 for segment in self.store.get_segments(missing)
             ]
             for job in jobs:
-                clip = job.result(timeout=300)
-                clips[clip.segment_id] = clip
-        return [clip for i in query.segment_ids if (clip := clips[i]) is not None]
+                done = job.result(timeout=300)
+                clips[done.segment_id] = done
+        return [shown for i in query.segment_ids if (shown := clips[i]) is not None]
 
     def _render_ahead_loop(self) -> None:
         """Keep the clips of the next pending queries (and of the current policy) rendered."""
