@@ -1,14 +1,17 @@
 """The labelling server under load (issue 12): many labellers answering as fast as they can.
 
-A run directory gets real segments (a MuJoCo task stepped at random) and many pending pairs; their
-clips are rendered before the clock starts (the server renders ahead in normal use, so that a
-person never waits for MuJoCo). Then ``rlhp label`` serves it in its own process, and
+A run directory gets real segments (a MuJoCo task stepped at random); their clips are rendered
+before the clock starts (the server renders ahead in normal use, so that a person never waits
+for MuJoCo). While the labellers answer, a thread plays the trainer: it keeps ``--pending``
+pairs waiting, adding new ones to the same store as they are answered, as a run's labeller
+worker does. Then ``rlhp label`` serves it in its own process, and
 ``--labellers`` client threads in this process each loop as a page does, on one keep-alive
 connection:
 
     GET /api/next  →  GET both clips (sprite sheets)  →  POST /api/label
 
-until ``--seconds`` have passed or no pairs are left. Measured: each request's latency
+until ``--seconds`` have passed or no pairs are left. The threads are spread over
+``--client-processes`` processes, so that the clients' own GIL does not queue their requests. Measured: each request's latency
 (p50/p99/max, by endpoint), answers/s, every status code (any 5xx is a failure), and at the end
 that every label the server acknowledged is in the store with the answer and the name sent
 (nothing acknowledged is lost). Prints a table and writes ``--out/web_load.json``:
@@ -27,6 +30,7 @@ import tempfile
 import threading
 import time
 from collections import Counter, defaultdict
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -70,16 +74,15 @@ def random_segments(env_id: str, n: int, steps: int) -> list[Segment]:
     return out
 
 
-def prepare(run_dir: Path, env_id: str, segments: int, queries: int, steps: int) -> None:
-    """A run directory with ``queries`` pending pairs over ``segments`` rendered segments."""
+def prepare(run_dir: Path, env_id: str, segments: int, queries: int, steps: int) -> list[int]:
+    """A run directory with ``queries`` pending pairs over ``segments`` rendered segments;
+    returns the segments' ids."""
     segs = random_segments(env_id, segments, steps)
-    rng = np.random.default_rng(0)
     with Store(run_dir) as store:
         store.set_meta("env_id", env_id)
-        store.set_meta("labels_budget", queries)
+        store.set_meta("labels_budget", 10**6)
         ids = store.add_segments(segs)
-        pairs = [tuple(int(i) for i in rng.choice(ids, 2, replace=False)) for _ in range(queries)]
-        store.add_queries(pairs, None, "random", 0)
+        add_pairs(store, ids, queries, np.random.default_rng(0))
         stored = store.get_segments(ids)
     renderer = ClipRenderer(run_dir, env_id, size=128, max_frames=60)
     try:
@@ -87,6 +90,23 @@ def prepare(run_dir: Path, env_id: str, segments: int, queries: int, steps: int)
             job.result(timeout=600)
     finally:
         renderer.close()
+    return ids
+
+
+def add_pairs(store: Store, ids: list[int], n: int, rng: np.random.Generator) -> None:
+    pairs = [tuple(int(i) for i in rng.choice(ids, 2, replace=False)) for _ in range(n)]
+    store.add_queries(pairs, None, "random", 0)
+
+
+def trainer(run_dir: Path, ids: list[int], pending: int, stop_at: float) -> None:
+    """Keep ``pending`` pairs waiting until ``stop_at``, as a run asks for labels."""
+    rng = np.random.default_rng(1)
+    with Store(run_dir, create=False) as store:
+        while time.perf_counter() < stop_at:
+            missing = pending - store.count_queries("pending")
+            if missing > 0:
+                add_pairs(store, ids, missing, rng)
+            time.sleep(0.1)
 
 
 class Labeller(threading.Thread):
@@ -165,6 +185,30 @@ class Labeller(threading.Thread):
                 self._conn.close()
 
 
+def run_group(names: list[str], port: int, seconds: float, seeds: list[int]) -> dict:
+    """Some of the labellers, in one client process; what they saw, as plain data."""
+    stop_at = time.perf_counter() + seconds
+    people = [Labeller(n, port, stop_at, s) for n, s in zip(names, seeds, strict=True)]
+    for p in people:
+        p.start()
+    for p in people:
+        p.join()
+    return {
+        "latency": _merge(people),
+        "statuses": [(k, s, n) for p in people for (k, s), n in p.statuses.items()],
+        "acknowledged": [(*a, p.labeller) for p in people for a in p.acknowledged],
+        "errors": [e for p in people for e in p.errors],
+    }
+
+
+def _merge(people: list[Labeller]) -> dict[str, list[float]]:
+    out: dict[str, list[float]] = defaultdict(list)
+    for p in people:
+        for kind, values in p.latency.items():
+            out[kind].extend(values)
+    return dict(out)
+
+
 def percentiles(values: list[float]) -> dict[str, float]:
     ms = np.asarray(values) * 1000
     return {
@@ -179,9 +223,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--labellers", type=int, default=16)
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--client-processes", type=int, default=4)
     ap.add_argument("--env", default="HalfCheetah-v5")
     ap.add_argument("--segments", type=int, default=60)
-    ap.add_argument("--queries", type=int, default=20000)
+    ap.add_argument("--pending", type=int, default=200, help="pairs kept waiting")
     ap.add_argument("--steps", type=int, default=50, help="steps per segment (frames per clip)")
     ap.add_argument("--out", default="benchmarks/results")
     args = ap.parse_args()
@@ -189,8 +234,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="rlhp-web-load-") as tmp:
         run_dir = Path(tmp) / "run"
         t0 = time.perf_counter()
-        prepare(run_dir, args.env, args.segments, args.queries, args.steps)
-        print(f"prepared {args.queries} pairs over {args.segments} rendered clips "
+        ids = prepare(run_dir, args.env, args.segments, args.pending, args.steps)
+        print(f"prepared {args.pending} pairs over {args.segments} rendered clips "
               f"in {time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
         server = subprocess.Popen(
             [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
@@ -200,28 +245,35 @@ def main() -> int:
         try:
             line = server.stdout.readline() if server.stdout else ""
             port = int(line.rsplit(":", 1)[1].split("/")[0])
-            stop_at = time.perf_counter() + args.seconds
-            people = [Labeller(f"l{k:02d}", port, stop_at, k) for k in range(args.labellers)]
+            names = [f"l{k:02d}" for k in range(args.labellers)]
+            groups = [names[i :: args.client_processes] for i in range(args.client_processes)]
             start = time.perf_counter()
-            for p in people:
-                p.start()
-            for p in people:
-                p.join()
+            feeder = threading.Thread(
+                target=trainer, args=(run_dir, ids, args.pending, start + args.seconds)
+            )
+            feeder.start()
+            with ProcessPoolExecutor(len(groups)) as pool:
+                jobs = [
+                    pool.submit(run_group, g, port, args.seconds, [int(n[1:]) for n in g])
+                    for g in groups
+                ]
+                results = [j.result() for j in jobs]
             wall = time.perf_counter() - start
+            feeder.join()
         finally:
             server.terminate()
             server.wait(timeout=60)
-        acknowledged = {(lid, qid, ans, p.labeller) for p in people
-                        for lid, qid, ans in p.acknowledged}  # fmt: skip
+        acknowledged = {tuple(a) for r in results for a in r["acknowledged"]}
         with Store(run_dir, create=False) as store:
             stored = {(b.id, b.query_id, b.judgement.answer, b.labeller) for b in store.labels()}
     statuses: Counter[tuple[str, int]] = Counter()
     latency: dict[str, list[float]] = defaultdict(list)
-    for p in people:
-        statuses.update(p.statuses)
-        for kind, values in p.latency.items():
+    for r in results:
+        for kind, status, n in r["statuses"]:
+            statuses[(kind, status)] += n
+        for kind, values in r["latency"].items():
             latency[kind].extend(values)
-    errors = [e for p in people for e in p.errors]
+    errors = [e for r in results for e in r["errors"]]
     server_errors = sum(n for (_, status), n in statuses.items() if status >= 500)
     lost = sorted(acknowledged - stored)
     result = {
@@ -230,6 +282,8 @@ def main() -> int:
         "date": time.strftime("%Y-%m-%d"),
         "env": args.env,
         "labellers": args.labellers,
+        "pending": args.pending,
+        "client_processes": args.client_processes,
         "seconds": round(wall, 1),
         "answers": len(acknowledged),
         "answers_per_second": round(len(acknowledged) / wall, 1),

@@ -652,7 +652,9 @@ def test_fuzzing_the_openapi_description_finds_no_server_error(tmp_path: Path) -
             [st, "run", f"{server.base_url}/openapi.json",
              "--header", f"X-Rlhp-Token: {TOKEN}",
              "--checks", "not_a_server_error,status_code_conformance,content_type_conformance",
-             "--max-examples", "40", "--seed", "1", "--workers", "2",
+             # One worker: two threads of schemathesis sometimes trip CPython 3.11's AST
+             # constructor ("recursion depth mismatch") in its coverage phase.
+             "--max-examples", "40", "--seed", "1", "--workers", "1",
              "--phases", "examples,coverage,fuzzing", "--no-color"],
             capture_output=True, text=True, timeout=240, cwd=tmp_path,
             env={**os.environ, "SCHEMATHESIS_TELEMETRY": "false"},

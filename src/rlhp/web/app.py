@@ -10,9 +10,11 @@ against them and describes them at ``/openapi.json``. Two pure-ASGI layers wrap 
 * every response carries the security headers (no referrer: the token travels in the URL; a
   content policy that allows only this origin).
 
-Handlers are plain functions: Starlette runs them in its thread pool, and each one is a few
-SQLite statements (or waits for a clip the renderer is drawing). Errors are ``{"error": "..."}``
-with the status saying which kind.
+The API's handlers run on the event loop: each is a few SQLite statements on the store's one
+connection (under its lock, a millisecond or so), and threads handing the GIL to each other
+would cost more than that (measured: benchmarks/web_load.py). The one wait, for a clip the
+renderer has not drawn yet, goes to the thread pool; so do the page and its two files.
+Errors are ``{"error": "..."}`` with the status saying which kind.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
+from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import Headers, QueryParams
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -266,13 +269,17 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         responses={204: {"description": "no query is waiting for you now"}},
         summary="Lease the next query for a labeller",
     )
-    def next_query(
+    async def next_query(
         request: Request,
         labeller: Annotated[str | None, Query(pattern=LABELLER_PATTERN)] = None,
     ) -> Any:
-        found = server.next_query(labeller_of(request, labeller))
+        name = labeller_of(request, labeller)
+        found = server.next_query(name, render=False)  # clips rendered ahead: no wait
+        if found is False:  # a clip to render first: in the thread pool, not on the loop
+            found = await run_in_threadpool(server.next_query, name)
         if found is None:
             return Response(status_code=204, headers={"Cache-Control": "no-store"})
+        assert isinstance(found, dict)
         return _no_store(found)
 
     @app.post(
@@ -281,7 +288,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         responses={409: _error("not leased to you, or already answered otherwise")},
         summary="Answer a leased query (idempotent: the same answer again changes nothing)",
     )
-    def label(request: Request, answer: Answer) -> Any:
+    async def label(request: Request, answer: Answer) -> Any:
         labeller = invited(request) or answer.labeller
         judgement = _judgement(server, answer)
         try:
@@ -306,7 +313,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         responses={409: _error("not your answer, or too late to take it back")},
         summary=f"Take back your own answer within {UNDO_SECONDS:.0f} s",
     )
-    def undo(request: Request, body: Undo) -> Any:
+    async def undo(request: Request, body: Undo) -> Any:
         labeller = invited(request) or body.labeller
         try:
             query_id = server.store.undo_label(
@@ -318,7 +325,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         return _no_store({"label_id": body.label_id, "query_id": query_id})
 
     @app.get("/api/status", response_model=Status, summary="The run's progress")
-    def status(
+    async def status(
         request: Request,
         labeller: Annotated[str | None, Query(pattern=LABELLER_PATTERN)] = None,
     ) -> Any:
@@ -331,7 +338,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         response_class=Response,
         summary="A rendered clip (only files the server rendered into RUN_DIR/clips/)",
     )
-    def clip(name: str) -> Response:
+    async def clip(name: str) -> Response:  # a file the page cache holds: read on the loop
         path = server.clip_path(name)
         if path is None:
             raise HTTPException(404, "no such clip")

@@ -361,19 +361,24 @@ class LabelServer:
             "labellers": labeller_table(self.store, model),
         }
 
-    def next_query(self, labeller: str) -> dict[str, Any] | None:
+    def next_query(self, labeller: str, render: bool = True) -> dict[str, Any] | None | bool:
         """Lease the next query for ``labeller`` with its clips, or ``None`` if there is none.
 
         A query whose clips cannot be rendered is given back and left out from then on (logged
-        once), and the next one is tried: the page never waits on a query it cannot show.
+        once), and the next one is tried: the page never waits on a query it cannot show. With
+        ``render=False`` nothing waits: a query whose clips are not all rendered yet stays
+        leased and ``False`` is returned (call again with ``render=True``, off the event loop,
+        to render them: the same labeller gets the same query back).
         """
         while True:
             query = self.store.lease_query(labeller, self.lease_seconds, exclude=self._unshowable)
             self._wake.set()
             if query is None:
                 return None
+            rendered = any(self.renderer.known(i) is None for i in query.segment_ids)
+            if rendered and not render:
+                return False
             try:
-                rendered = any(self.renderer.known(i) is None for i in query.segment_ids)
                 clips = self.query_clips(query)
                 break
             except Exception:
