@@ -10,6 +10,7 @@ from stable_baselines3 import PPO, SAC
 from rlhp.cli import main
 from rlhp.config import TrainConfig
 from rlhp.demos import DEMO_LABELLER, Demos, Episode, behaviour_cloning
+from rlhp.errors import RlhpError
 from rlhp.presets import get_preset
 from rlhp.training import Run, plan_run, train
 
@@ -107,3 +108,41 @@ def test_rlhp_demos_records_a_runs_policy_and_bad_files_are_refused(tmp_path, ca
                  "--run-dir", str(tmp_path / "y")]) == 2  # fmt: skip
     assert "demonstrations of Pendulum-v1" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_a_minari_dataset_demonstrates_too(tmp_path, monkeypatch):
+    """--demos minari:ID reads a local Minari dataset (made here with Minari's own API from the
+    scripted demonstrator's episodes): the same episodes, and a run clones them."""
+    minari = pytest.importorskip("minari")
+    from minari.data_collector import EpisodeBuffer
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    demos = scripted_demos(n=3)
+    buffers = [
+        EpisodeBuffer(id=k, observations=ep.obs, actions=ep.actions, rewards=list(ep.rewards),
+                      terminations=[False] * len(ep.actions),
+                      truncations=[False] * (len(ep.actions) - 1) + [True], infos={})
+        for k, ep in enumerate(demos.episodes)
+    ]  # fmt: skip
+    env = get_preset("Pendulum-v1").make_env()
+    with pytest.warns(UserWarning):  # Minari asks for a description and an eval env
+        minari.create_dataset_from_buffers(
+            "pendulum/scripted-v0", buffers, env=env.unwrapped.spec, algorithm_name="scripted",
+            author="rlhp", author_email="rlhp@example.org", code_permalink="https://example.org",
+        )  # fmt: skip
+    env.close()
+    read = Demos.open("minari:pendulum/scripted-v0")
+    assert read.env_id == "Pendulum-v1" and len(read.episodes) == 3
+    for mine, theirs in zip(demos.episodes, read.episodes, strict=True):
+        np.testing.assert_allclose(theirs.obs, mine.obs, rtol=1e-6)
+        np.testing.assert_allclose(theirs.actions, mine.actions, rtol=1e-6)
+        assert theirs.true_return == pytest.approx(mine.true_return, rel=1e-5)
+    cfg = TrainConfig(env_id="Pendulum-v1", steps=1_500, labels=12, sync=True, progress=False,
+                      tensorboard=False, eval_every=100_000, final_eval_episodes=1,
+                      demos="minari:pendulum/scripted-v0", run_dir=str(tmp_path / "r"))  # fmt: skip
+    cfg.fit.pretrain_epochs = 3
+    run = Run(plan_run(cfg))
+    assert np.isfinite(run.bc_nll)
+    assert run.execute()["labels_used"] == 12
+    with pytest.raises(RlhpError, match="minari:nobody/nothing-v0: cannot load it"):
+        Demos.open("minari:nobody/nothing-v0")

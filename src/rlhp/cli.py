@@ -156,8 +156,8 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--demos",
         default=None,
-        help="demonstrations (rlhp demos): behaviour cloning first, and their clips preferred "
-        "to the initial policy's (Ibarz et al. 2018)",
+        help="demonstrations, a file of rlhp demos or minari:DATASET_ID: behaviour cloning "
+        "first, and their clips preferred to the initial policy's (Ibarz et al. 2018)",
     )
     p.add_argument(
         "--bc-epochs", type=int, default=None, help="behaviour-cloning passes (default 20)"

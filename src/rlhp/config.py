@@ -224,7 +224,11 @@ class TrainConfig:
                 "--answers-per-query above 1 asks several labellers; a synthetic or scripted "
                 "teacher answers each query once (use --teacher human or crowd:...)"
             )
-        if self.demos is not None and not Path(self.demos).is_file():
+        if (
+            self.demos is not None
+            and not self.demos.startswith("minari:")
+            and not Path(self.demos).is_file()
+        ):
             raise RlhpError(f"--demos {self.demos}: no such file")
         if self.bc_epochs < 0:
             raise RlhpError(f"--bc-epochs must be non-negative, got {self.bc_epochs}")

@@ -1,7 +1,9 @@
 """Demonstrations with preferences (Ibarz et al. 2018): ``rlhp demos`` and ``--demos PATH``.
 
-A demonstration file holds whole episodes of someone acting well (here: a saved rlhp policy,
-``rlhp demos RUN_DIR --episodes N``). A run given ``--demos`` uses them twice:
+A demonstration file holds whole episodes of someone acting well: a saved rlhp policy's
+(``rlhp demos RUN_DIR --episodes N``), or a Minari dataset (``--demos minari:DATASET_ID``, one
+installed where Minari keeps its datasets; ``pip install "minari[hdf5]"``). A run given
+``--demos`` uses them twice:
 
 1. **Behaviour cloning** before RL: the policy is trained to give the demonstrated actions high
    probability (``--bc-epochs`` passes of maximum likelihood), so RL starts near the
@@ -33,6 +35,8 @@ from rlhp.segments import Segment
 DEMO_LABELLER = "demonstration"
 # Query ids of those pairs (for the train/validation split) start here, above any real id.
 DEMO_QUERY_BASE = 2**62
+# ``--demos minari:DATASET_ID``: a Minari dataset instead of a file.
+MINARI_PREFIX = "minari:"
 
 
 @dataclass
@@ -61,6 +65,43 @@ class Demos:
             if ep.states is not None:
                 arrays[f"states_{k}"] = ep.states
         np.savez_compressed(path, **arrays)
+
+    @classmethod
+    def open(cls, spec: str | Path) -> Demos:
+        """``--demos``' demonstrations: a file of :meth:`save`, or ``minari:DATASET_ID``."""
+        if str(spec).startswith(MINARI_PREFIX):
+            return cls.from_minari(str(spec).removeprefix(MINARI_PREFIX))
+        return cls.load(spec)
+
+    @classmethod
+    def from_minari(cls, dataset_id: str) -> Demos:
+        """The episodes of a local Minari dataset (observations, actions, rewards; Minari keeps
+        no simulator states, so these clips are used for fitting, never shown)."""
+        try:
+            import minari
+        except ImportError:
+            raise RlhpError(
+                f"--demos minari:{dataset_id} needs Minari: pip install 'minari[hdf5]'"
+            ) from None
+        try:
+            dataset = minari.load_dataset(dataset_id)
+        except Exception as exc:  # Minari raises several kinds for a missing or bad dataset
+            raise RlhpError(f"--demos minari:{dataset_id}: cannot load it ({exc})") from None
+        episodes = []
+        for ep in dataset.iterate_episodes():
+            if not isinstance(ep.observations, np.ndarray) or not isinstance(
+                ep.actions, np.ndarray
+            ):
+                raise RlhpError(
+                    f"--demos minari:{dataset_id}: dict or tuple spaces are not supported"
+                )
+            episodes.append(
+                Episode(ep.observations, ep.actions, np.asarray(ep.rewards, np.float32), None)
+            )
+        spec = dataset.env_spec
+        if spec is None:
+            raise RlhpError(f"--demos minari:{dataset_id}: the dataset names no environment")
+        return cls(spec.id, episodes)
 
     @classmethod
     def load(cls, path: str | Path) -> Demos:

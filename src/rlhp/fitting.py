@@ -90,7 +90,7 @@ class RewardFitter:
         if cfg.demos:
             from rlhp.demos import Demos
 
-            demos = Demos.load(cfg.demos).segments(preset.segment_steps)
+            demos = Demos.open(cfg.demos).segments(preset.segment_steps)
         return cls(
             store,
             model,

@@ -140,7 +140,7 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
         if cfg.demos:
             from rlhp.demos import Demos
 
-            demos = Demos.load(cfg.demos)
+            demos = Demos.open(cfg.demos)
             if demos.env_id != cfg.env_id:
                 raise RlhpError(f"--demos {cfg.demos}: demonstrations of {demos.env_id}, "
                                 f"not {cfg.env_id}")  # fmt: skip

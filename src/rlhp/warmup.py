@@ -72,7 +72,7 @@ def clone_demonstrations(run: Run) -> float:
     from rlhp.demos import Demos, behaviour_cloning
 
     normalizer = run.train_env if isinstance(run.train_env, VecNormalize) else None
-    demos = Demos.load(run.cfg.demos or "")
+    demos = Demos.open(run.cfg.demos or "")
     return behaviour_cloning(run.agent, demos, normalizer, run.cfg.bc_epochs, run.cfg.seed)
 
 
