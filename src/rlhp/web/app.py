@@ -41,6 +41,7 @@ from rlhp.store import (
     TooLateToUndo,
     UnknownQuery,
 )
+from rlhp.web.invitations import admitted
 
 if TYPE_CHECKING:
     from rlhp.web.server import LabelServer
@@ -250,7 +251,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         body = (server.static_dir / "index.html").read_bytes()
         response = HTMLResponse(body, headers={"Cache-Control": "no-store"})
         token = request.query_params.get("token")
-        if token and server.authorise([token]) is not False:  # the run's, or an invitation's
+        if token and admitted([token], server.token, server.invitations) is not False:  # the run's, or an invitation's
             response.set_cookie(
                 server.cookie_name, token, httponly=True, samesite="strict", path="/"
             )
@@ -339,7 +340,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         summary="A rendered clip (only files the server rendered into RUN_DIR/clips/)",
     )
     async def clip(name: str) -> Response:  # a file the page cache holds: read on the loop
-        path = server.clip_path(name)
+        path = server.renderer.file(name)
         if path is None:
             raise HTTPException(404, "no such clip")
         kind = "image/jpeg" if name.endswith(".jpg") else "application/json"
@@ -443,7 +444,8 @@ class _Gate:
             name, _, value = part.strip().partition("=")
             if name == self.server.cookie_name:
                 offered.append(value)
-        who = self.server.authorise([o for o in offered if o])
+        server = self.server
+        who = admitted([o for o in offered if o], server.token, server.invitations)
         if who is False:
             return 401, "a valid access token is needed (open the URL the run printed)"
         scope.setdefault("state", {})["invited"] = who

@@ -24,6 +24,7 @@ import logging
 import math
 import os
 import queue
+import re
 import subprocess
 import sys
 import threading
@@ -49,6 +50,9 @@ MAX_CLIP_SECONDS = 2.0
 DEFAULT_CLIP_SECONDS = 1.5
 
 # Highest priority first: a page waiting for a clip, then render-ahead, then the policy clip.
+# The files a renderer writes: a segment's sprite sheet (named with its content's digest) and its
+# metadata.
+CLIP_FILE_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json)")
 PRIORITY_NOW = 0
 PRIORITY_AHEAD = 1
 PRIORITY_POLICY = 2
@@ -332,6 +336,17 @@ class ClipRenderer:
                 self._queue.put((priority, next(self._counter), segment))
             self._jobs[segment.id] = job
             return job
+
+    def file(self, name: str) -> Path | None:
+        """The file of a rendered clip, or ``None``: only names this renderer writes, only in
+        ``RUN_DIR/clips/`` (no link out of it)."""
+        if not CLIP_FILE_RE.fullmatch(name):
+            return None
+        clips_dir = self.clips_dir.resolve()
+        path = (clips_dir / name).resolve()
+        if path.parent != clips_dir or not path.is_file():
+            return None
+        return path
 
     def known(self, segment_id: int) -> Clip | None:
         """The clip of a segment this renderer has already rendered or found on disk (no

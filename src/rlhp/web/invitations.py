@@ -115,3 +115,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default="127.0.0.1", help="the page's host, for the printed link")
     p.add_argument("--port", type=int, default=0, help="the page's port (0: print the token only)")
     p.set_defaults(func=_invite_command)
+
+
+def admitted(offered: list[str], run_token: str, invitations: Invitations) -> str | None | bool:
+    """Who the offered tokens (header, then query, then cookie) let in: ``None`` for the run's
+    own token (the page asks for a name), an invitation's labeller name, ``False`` for none.
+    The first valid token decides, so a page opened with an invitation link is that labeller's
+    whatever cookie the browser still has."""
+    expected = run_token.encode()
+    for candidate in offered:
+        if hmac.compare_digest(candidate.encode("utf-8", "replace"), expected):
+            return None
+        invited = invitations.labeller(candidate)
+        if invited is not None:
+            return invited
+    return False

@@ -24,7 +24,6 @@ keep-alive connections after :data:`KEEP_ALIVE_SECONDS`.
 
 from __future__ import annotations
 
-import hmac
 import logging
 import math
 import re
@@ -52,7 +51,6 @@ STATIC_DIR = Path(__file__).parent / "static"
 INSTRUCTIONS_FILE = "instructions.md"
 DEFAULT_INSTRUCTIONS = "Look at the clips and select the one in which better things happen."
 MAX_INSTRUCTIONS_BYTES = 20_000
-_CLIP_NAME_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json)")
 # Connections the server holds at once; beyond, uvicorn answers 503 at once.
 MAX_CONNECTIONS = 256
 # An idle keep-alive connection is closed after this long.
@@ -122,39 +120,15 @@ class LabelServer:
         self.renderer = ClipRenderer(
             self.run_dir, self._env_id(), size=clip_size, max_frames=max_frames
         )
-        # The socket is bound here, so that the port is known (and taken) before start().
-        family = socket.AF_INET6 if ":" in host else socket.AF_INET
-        self._socket = socket.socket(family, socket.SOCK_STREAM)
         try:
-            self._socket.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            self._socket.bind((host, port))
-            self._socket.listen(MAX_CONNECTIONS)
-        except OSError as exc:
-            self._socket.close()
+            self._http = HttpService(host, port)
+        except RlhpError:
             self.renderer.close()
             self.store.close()
-            raise RlhpError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+            raise
         self.host = host
-        self.port = int(self._socket.getsockname()[1])
+        self.port = self._http.port
         self.static_dir = STATIC_DIR
-        self._uvicorn = uvicorn.Server(
-            uvicorn.Config(
-                build_app(self),
-                log_config=None,  # the process's logging is the caller's, not uvicorn's
-                access_log=False,
-                lifespan="off",
-                # uvloop and httptools (rlhp's dependencies; not on Windows, uvloop), else the
-                # standard library's loop and h11: the same behaviour, slower.
-                loop="auto",
-                http="auto",
-                ws="none",
-                limit_concurrency=MAX_CONNECTIONS,
-                timeout_keep_alive=KEEP_ALIVE_SECONDS,
-                timeout_graceful_shutdown=5,
-                server_header=False,
-            )
-        )
-        self._serve_thread: threading.Thread | None = None
         self._ahead_thread: threading.Thread | None = None
         self._stopping = threading.Event()
         self._wake = threading.Event()
@@ -177,19 +151,9 @@ class LabelServer:
 
     def start(self) -> LabelServer:
         """Serve in background threads; returns ``self``."""
-        if self._serve_thread is not None:
+        if self._ahead_thread is not None:
             return self
-        self._serve_thread = threading.Thread(
-            target=self._serve, name="rlhp-label-server", daemon=True
-        )
-        self._serve_thread.start()
-        deadline = time.monotonic() + 30
-        while not self._uvicorn.started and self._serve_thread.is_alive():
-            if time.monotonic() > deadline:
-                raise RlhpError("the labelling server did not start within 30 s")
-            time.sleep(0.01)
-        if not self._uvicorn.started:
-            raise RlhpError("the labelling server stopped while starting (see the log)")
+        self._http.start(build_app(self))
         self._ahead_thread = threading.Thread(
             target=self._render_ahead_loop, name="rlhp-render-ahead", daemon=True
         )
@@ -201,18 +165,11 @@ class LabelServer:
         """Stop serving, finish the render in hand and close the store."""
         self._stopping.set()
         self._wake.set()
-        if self._serve_thread is not None:
-            self._uvicorn.should_exit = True
-            self._serve_thread.join(timeout=30)
-        self._socket.close()
+        self._http.stop()
         if self._ahead_thread is not None:
             self._ahead_thread.join(timeout=30)
         self.renderer.close()
         self.store.close()
-
-    def _serve(self) -> None:
-        # Not in the main thread, so uvicorn installs no signal handlers: the caller stops us.
-        self._uvicorn.run(sockets=[self._socket])
 
     def serve_forever(self) -> None:
         """Serve until interrupted (Ctrl-C), then stop."""
@@ -236,34 +193,9 @@ class LabelServer:
         # Cookies are shared between the ports of a host: one name per server.
         return f"rlhp_token_{self.port}"
 
-    def authorise(self, offered: list[str]) -> str | None | bool:
-        """Who the offered tokens (header, then query, then cookie) let in: ``None`` for the
-        run's own token (the page asks for a name), an invitation's labeller name
-        (:mod:`rlhp.web.invitations`), ``False`` for none. The first valid token decides, so a
-        page opened with an invitation link is that labeller's whatever cookie the browser has."""
-        expected = self.token.encode()
-        for candidate in offered:
-            if hmac.compare_digest(candidate.encode("utf-8", "replace"), expected):
-                return None
-            invited = self.invitations.labeller(candidate)
-            if invited is not None:
-                return invited
-        return False
-
     def wake(self) -> None:
         """Something changed (an answer, an undo): render ahead now."""
         self._wake.set()
-
-    def clip_path(self, name: str) -> Path | None:
-        """The file of a rendered clip, or ``None``: only names the renderer writes, only in
-        ``RUN_DIR/clips/`` (no link out of it)."""
-        if not _CLIP_NAME_RE.fullmatch(name):
-            return None
-        clips_dir = self.renderer.clips_dir.resolve()
-        path = (clips_dir / name).resolve()
-        if path.parent != clips_dir or not path.is_file():
-            return None
-        return path
 
     # -- clips --------------------------------------------------------------------------------
 
@@ -333,16 +265,6 @@ class LabelServer:
     def status(self, labeller: str | None = None) -> dict[str, Any]:
         """Progress of the run as the page shows it."""
         model = self.store.latest_model()
-        reward_model = None
-        if model is not None:
-            accuracy = model["metrics"].get("val_accuracy")
-            # NaN (too few held-out labels, or all of them "equal") is no number to JSON.
-            finite = accuracy is not None and math.isfinite(float(accuracy))
-            reward_model = {
-                "version": model["version"],
-                "n_labels": model["n_labels"],
-                "val_accuracy": float(accuracy) if finite else None,
-            }
         clip = self._policy_clip
         info = self.board.info()
         return {
@@ -354,7 +276,7 @@ class LabelServer:
             "env_steps": self.board.policy().env_steps,
             "pending_queries": self.store.count_queries("pending"),
             "active_leases": self.store.count_live_leases(),
-            "reward_model": reward_model,
+            "reward_model": _model_status(model),
             "policy_clip": None if clip is None else clip.to_json(),
             "instructions": self.instructions(),
             "lease_seconds": self.lease_seconds,
@@ -393,6 +315,79 @@ class LabelServer:
             "answers_wanted": query.answers_wanted,
             "lease_seconds": self.lease_seconds,
         }
+
+
+def _model_status(model: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The newest reward model as the page shows it."""
+    if model is None:
+        return None
+    accuracy = model["metrics"].get("val_accuracy")
+    # NaN (too few held-out labels, or all of them "equal") is no number to JSON.
+    finite = accuracy is not None and math.isfinite(float(accuracy))
+    return {
+        "version": model["version"],
+        "n_labels": model["n_labels"],
+        "val_accuracy": float(accuracy) if finite else None,
+    }
+
+
+class HttpService:
+    """uvicorn serving an ASGI app from a socket bound at construction (so that the port is
+    known, and taken, before :meth:`start`), in a background thread."""
+
+    def __init__(self, host: str, port: int) -> None:
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self._socket = socket.socket(family, socket.SOCK_STREAM)
+        try:
+            self._socket.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._socket.bind((host, port))
+            self._socket.listen(MAX_CONNECTIONS)
+        except OSError as exc:
+            self._socket.close()
+            raise RlhpError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+        self.port = int(self._socket.getsockname()[1])
+        self._server: uvicorn.Server | None = None
+        self._thread: threading.Thread | None = None
+
+    def start(self, app: Any) -> None:
+        """Serve ``app`` until :meth:`stop`; returns once uvicorn listens."""
+        self._server = uvicorn.Server(
+            uvicorn.Config(
+                app,
+                log_config=None,  # the process's logging is the caller's, not uvicorn's
+                access_log=False,
+                lifespan="off",
+                # uvloop and httptools (rlhp's dependencies; not on Windows, uvloop), else the
+                # standard library's loop and h11: the same behaviour, slower.
+                loop="auto",
+                http="auto",
+                ws="none",
+                limit_concurrency=MAX_CONNECTIONS,
+                timeout_keep_alive=KEEP_ALIVE_SECONDS,
+                timeout_graceful_shutdown=5,
+                server_header=False,
+            )
+        )
+        server = self._server
+        # Not in the main thread, so uvicorn installs no signal handlers: stop() stops it.
+        self._thread = threading.Thread(
+            target=lambda: server.run(sockets=[self._socket]), name="rlhp-label-server",
+            daemon=True,
+        )  # fmt: skip
+        self._thread.start()
+        deadline = time.monotonic() + 30
+        while not server.started and self._thread.is_alive():
+            if time.monotonic() > deadline:
+                raise RlhpError("the labelling server did not start within 30 s")
+            time.sleep(0.01)
+        if not server.started:
+            raise RlhpError("the labelling server stopped while starting (see the log)")
+
+    def stop(self) -> None:
+        if self._server is not None and self._thread is not None:
+            self._server.should_exit = True
+            self._thread.join(timeout=30)
+        self._socket.close()
 
 
 def page_instructions(run_dir: Path, env_id: str | None) -> str:
