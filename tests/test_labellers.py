@@ -168,7 +168,6 @@ def test_a_crowd_shares_the_queries_and_its_random_member_is_found(tmp_path):
         ("crowd:oracle", {}, "at least two members"),
         ("crowd:oracle,sloppy", {}, "sloppy is not a simulated teacher"),
         ("crowd:oracle,random", {"answers_per_query": 3}, "only 2 members"),
-        ("crowd:oracle,random", {"clips_per_query": 4}, "judges pairs only"),
     ],
 )
 def test_crowd_options_are_checked(teacher, extra, message):

@@ -19,7 +19,57 @@ from rlhp.selection import (
     candidate_pairs,
     group_scores,
 )
+from rlhp.segments import Segment
+from rlhp.teachers import SIMULATED_TEACHERS, SimulatedTeacher
 from rlhp.training import train
+
+
+def _segments(returns):
+    """One-step segments whose true returns are ``returns``."""
+    return [Segment(obs=np.zeros((1, 2), np.float32), actions=np.zeros((1, 1), np.float32),
+                    true_rewards=np.array([r], np.float32)) for r in returns]  # fmt: skip
+
+
+def _teacher(name, seed=0):
+    return SimulatedTeacher(name=name, rng=np.random.default_rng(seed), **SIMULATED_TEACHERS[name])
+
+
+def test_a_stochastic_teacher_ranks_by_plackett_luce():
+    teacher = _teacher("stoc")  # β = 1
+    returns = [1.0, 3.0, 0.0, 2.0]
+    firsts, orders = [], []
+    for _ in range(4000):
+        j = teacher.judge(_segments(returns))
+        orders.append(tuple(p for tier in j.tiers for p in tier))
+        firsts.append(orders[-1][0])
+    # P(best first) = e³ / (e³ + e² + e¹ + e⁰) = 0.6439; P(exact order 1, 3, 0, 2), the product
+    # of the sequential choices: 0.6439 · e²/(e²+e+1) · e/(e+1) = 0.6439 · 0.6652 · 0.7311.
+    assert np.mean(np.array(firsts) == 1) == pytest.approx(0.6439, abs=0.025)
+    assert np.mean([o == (1, 3, 0, 2) for o in orders]) == pytest.approx(0.3131, abs=0.025)
+    # For two segments it is the pairs' rule: P(left) = σ(β (R_left − R_right)).
+    pair = [teacher._rank(_segments([1.0, 0.0])).tiers[0][0] for _ in range(3000)]
+    assert np.mean(np.array(pair) == 0) == pytest.approx(1 / (1 + math.exp(-1)), abs=0.03)
+
+
+def test_mistakes_random_answers_ties_and_skips_in_rankings():
+    returns = [1.0, 3.0, 0.0, 2.0]
+    truth = ((1,), (3,), (0,), (2,))
+    mistake = _teacher("mistake")  # ε = 0.1: a random order with probability 0.2
+    right = np.mean([mistake.judge(_segments(returns)).tiers == truth for _ in range(4000)])
+    assert right == pytest.approx(0.8 + 0.2 / 24, abs=0.025)
+    random = _teacher("random")  # ε = 0.5: always a random order, every one alike
+    counts = {}
+    for _ in range(4800):
+        order = random.judge(_segments(returns)).tiers
+        counts[order] = counts.get(order, 0) + 1
+    assert len(counts) == 24 and min(counts.values()) > 120 and max(counts.values()) < 285
+    # equal: neighbours within 10% of the mean |segment return| share a tier.
+    equal = _teacher("equal")
+    assert equal.judge(_segments([1.0, 1.05, 3.0, 2.0])).tiers == ((2,), (3,), (0, 1))
+    # skip: no segment above 10% of the typical return, "can't tell".
+    skip = _teacher("skip")
+    skip.judge(_segments([10.0, 8.0, 9.0]))  # sets the typical |return| near 9
+    assert skip.judge(_segments([0.1, 0.2, 0.3])).incomparable
 
 
 def test_the_loss_of_a_ranking_is_the_mean_over_the_pairs_it_orders_by_hand():
@@ -99,8 +149,9 @@ def test_ranking_options_are_checked():
     with pytest.raises(RlhpError, match="2 to 6"):
         TrainConfig(clips_per_query=7).validate()
     TrainConfig(clips_per_query=3, teacher="human").validate()  # the page ranks
-    with pytest.raises(RlhpError, match="teachers that rank: human, oracle, myopic"):
-        TrainConfig(clips_per_query=3, teacher="stoc").validate()
+    TrainConfig(clips_per_query=3, teacher="stoc").validate()  # every simulated teacher ranks
+    with pytest.raises(RlhpError, match="judges pairs only; teachers that rank: human, oracle"):
+        TrainConfig(clips_per_query=3, teacher="python:m.py:judge").validate()
     with pytest.raises(RlhpError, match="several labellers"):
         TrainConfig(answers_per_query=2).validate()
     TrainConfig(answers_per_query=2, teacher="human").validate()

@@ -62,8 +62,8 @@ class SimulatedTeacher:
     B-Pref scales its thresholds by the average return of a segment; here that scale is the
     running mean of ``|R|`` over the segments this teacher has seen.
 
-    More than two segments are ranked by (γ-weighted) true return, equal returns sharing a tier;
-    that is only defined for the noiseless teacher (β = ∞, no ε, no thresholds) so far.
+    More than two segments are ranked by (γ-weighted) true return, equal returns sharing a tier,
+    with each kind of noise carried over from pairs (:meth:`_rank`).
     """
 
     name: str = "oracle"
@@ -120,29 +120,45 @@ class SimulatedTeacher:
         return answer
 
     def _rank(self, segments: Sequence[Segment]) -> Judgement:
-        noisy = {
-            "beta": not math.isinf(self.beta),
-            "eps": self.eps > 0,
-            "skip_threshold": self.skip_threshold > 0,
-            "equal_threshold": self.equal_threshold > 0,
-        }
-        if any(noisy.values()):
-            names = ", ".join(k for k, v in noisy.items() if v)
-            raise NotImplementedError(
-                f"teacher {self.name} ranks more than two segments only without noise ({names})"
-            )
-        returns = [self._return(seg) for seg in segments]
-        self._scale_sum += sum(abs(r) for r in returns)
-        self._scale_n += len(returns)
+        """B-Pref's noise, carried from pairs to an ordering of all K segments:
+
+        * ``skip_threshold``: "can't tell" when no segment's return exceeds the threshold;
+        * ``beta``: the order is drawn from the Plackett–Luce model, best first, each next one
+          with probability ∝ exp(β R) among those left (for K = 2 the pairs' rule);
+        * ``eps``: with probability 2ε the order is uniformly random (for a pair, flipping with
+          probability ε is answering at random with probability 2ε: the same teacher);
+        * ``equal_threshold``: neighbours in the order whose returns differ by less than the
+          threshold share a tier.
+        """
+        n = len(segments)
+        returns = np.array([self._return(seg) for seg in segments])
+        self._scale_sum += float(np.abs(returns).sum())
+        self._scale_n += n
+        scale = self._scale_sum / self._scale_n
+        if self.skip_threshold > 0 and returns.max() < self.skip_threshold * scale:
+            return Judgement.cannot_tell(n)
+        if self.eps > 0 and self._rng.random() < min(1.0, 2 * self.eps):
+            order = [int(p) for p in self._rng.permutation(n)]
+        elif math.isinf(self.beta):
+            order = sorted(range(n), key=lambda p: -returns[p])
+        else:
+            order, left = [], list(range(n))
+            while left:
+                z = np.clip(self.beta * returns[left], -50, 50)
+                w = np.exp(z - z.max())
+                pick = int(self._rng.choice(len(left), p=w / w.sum()))
+                order.append(left.pop(pick))
+        tie = self.equal_threshold * scale if self.equal_threshold > 0 else 0.0
         tiers: list[list[int]] = []
-        last: float | None = None
-        for position in sorted(range(len(returns)), key=lambda p: -returns[p]):
-            if last is not None and returns[position] == last:
+        for k, position in enumerate(order):
+            previous = returns[order[k - 1]] if k else None
+            if previous is not None and (
+                returns[position] == previous or abs(returns[position] - previous) < tie
+            ):
                 tiers[-1].append(position)
             else:
                 tiers.append([position])
-            last = returns[position]
-        return Judgement.ranking(tiers, len(segments))
+        return Judgement.ranking(tiers, n)
 
 
 # B-Pref (Lee et al. 2021, §4): the six simulated teachers.
@@ -157,10 +173,8 @@ SIMULATED_TEACHERS: dict[str, dict[str, float]] = {
 # A labeller who does not look: left or right with equal chance (the oracle's answer flipped
 # half of the time). Not one of B-Pref's; a crowd's unreliable member (``crowd:oracle,random``).
 SIMULATED_TEACHERS["random"] = {"eps": 0.5}
-# The simulated teachers that rank more than two segments: those without answer noise.
-RANKING_TEACHERS = tuple(
-    name for name, noise in SIMULATED_TEACHERS.items() if set(noise) <= {"gamma"}
-)
+# The simulated teachers that rank more than two segments: all of them.
+RANKING_TEACHERS = tuple(SIMULATED_TEACHERS)
 
 
 CROWD_PREFIX = "crowd:"
