@@ -13,13 +13,13 @@ from rlhp.config import TrainConfig
 from rlhp.errors import RlhpError
 from rlhp.feedback import Judgement
 from rlhp.reward.losses import preference_loss
+from rlhp.segments import Segment
 from rlhp.selection import (
     DisagreementSelector,
     candidate_groups,
     candidate_pairs,
     group_scores,
 )
-from rlhp.segments import Segment
 from rlhp.teachers import SIMULATED_TEACHERS, SimulatedTeacher
 from rlhp.training import train
 
