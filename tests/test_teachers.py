@@ -71,11 +71,10 @@ def test_oracle_ranks_more_segments_by_true_return_with_ties_in_one_tier():
     assert myopic.judge([seg([5, 0]), seg([0, 5]), seg([0, 0])]).tiers == ((1,), (0,), (2,))
 
 
-def test_teachers_that_cannot_rank_more_segments_say_so():
+def test_scripts_that_cannot_rank_more_segments_say_so():
     three = [seg([0.0]), seg([1.0]), seg([2.0])]
-    for name in ("stoc", "mistake", "skip", "equal"):
-        with pytest.raises(NotImplementedError, match="without noise"):
-            make_teacher(name, np.random.default_rng(0)).judge(three)
+    for name in ("stoc", "mistake", "skip", "equal"):  # the noisy ones rank (test_ranking.py)
+        assert make_teacher(name, np.random.default_rng(0)).judge(three).n == 3
     with pytest.raises(TeacherError, match="judges pairs; this query shows 3 segments"):
         CallableTeacher(lambda a, b: 1.0, "python:m:f").judge(three)
     with pytest.raises(ValueError, match="at least 2"):
