@@ -301,9 +301,9 @@ def test_the_page_serves_a_pixel_clip(tmp_path: Path) -> None:
     try:
         client = Client(server)
         status, query = client.next("ann")
-        assert status == 200 and query["left"]["kind"] == "pixels"
-        assert query["left"]["width"] >= 200 and query["left"]["frames"] == 25
-        status, headers, body = client.get(query["left"]["url"])
+        assert status == 200 and query["clips"][0]["kind"] == "pixels"
+        assert query["clips"][0]["width"] >= 200 and query["clips"][0]["frames"] == 25
+        status, headers, body = client.get(query["clips"][0]["url"])
         assert status == 200 and headers["Content-Type"] == "image/jpeg" and len(body) > 1000
     finally:
         server.stop()
