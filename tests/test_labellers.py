@@ -62,12 +62,18 @@ def test_one_error_rate_per_target_is_the_papers_loss_when_all_are_equal():
     assert rl.grad is not None and float(rl.grad.abs().max()) < 1e-5
 
 
-def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
+def _random_pendulum_segments():
+    """60 segments of 20 random steps of Pendulum, and the (closed) env for its spaces."""
     env = get_preset("Pendulum-v1").make_env()
     env.reset(seed=0)
     env.action_space.seed(0)
     segments = [step_segment(env, 20, env_step=20 * k) for k in range(60)]
     env.close()
+    return env, segments
+
+
+def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
+    env, segments = _random_pendulum_segments()
     rng = np.random.default_rng(2)
     with Store(tmp_path) as store:
         ids = store.add_segments(segments)
@@ -121,11 +127,7 @@ def test_a_fitter_forgets_a_label_that_was_taken_back(tmp_path):
 
 
 def test_a_crowd_shares_the_queries_and_its_random_member_is_found(tmp_path):
-    env = get_preset("Pendulum-v1").make_env()
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    segments = [step_segment(env, 20, env_step=20 * k) for k in range(60)]
-    env.close()
+    env, segments = _random_pendulum_segments()
     crowd = make_teacher("crowd:oracle,oracle,random", np.random.default_rng(0))
     assert [m.name for m in crowd.answerers(4, 3)] == ["oracle-2", "random-3", "oracle-1"]
     rng = np.random.default_rng(2)

@@ -52,6 +52,16 @@ def lit_pixels(page, canvas_id: str) -> int:
     )
 
 
+def open_page(playwright, url: str):
+    """Headless Chromium on ``url``: the browser, the page, and the page's script errors."""
+    browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(url)
+    return browser, page, errors
+
+
 def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
     playwright = pytest.importorskip("playwright.sync_api")
     from test_web_api import TOKEN, make_run
@@ -62,12 +72,8 @@ def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
     store = Store(tmp_path, create=False)
     try:
         with playwright.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            browser, page, errors = open_page(p, server.url)
             try:
-                page = browser.new_page()
-                errors: list[str] = []
-                page.on("pageerror", lambda exc: errors.append(str(exc)))
-                page.goto(server.url)
                 # The name a labeller typed earlier is kept in localStorage and used from the start.
                 page.evaluate("() => localStorage.setItem('rlhpLabeller', 'tester')")
                 page.reload()
@@ -160,12 +166,8 @@ def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
     store = Store(tmp_path, create=False)
     try:
         with playwright.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            browser, page, errors = open_page(p, server.url)
             try:
-                page = browser.new_page()
-                errors: list[str] = []
-                page.on("pageerror", lambda exc: errors.append(str(exc)))
-                page.goto(server.url)
                 page.wait_for_function(
                     "() => window.rlhp.current && window.rlhp.current.clips.length === 4",
                     timeout=60_000,
