@@ -17,7 +17,7 @@ from rlhp.feedback import Judgement
 from rlhp.fitting import RewardFitter
 from rlhp.pixels import ContinuousPlay, MinAtarEnv
 from rlhp.presets import PRESETS, get_preset
-from rlhp.reward import EnsembleCNN, make_reward_model
+from rlhp.reward import EnsembleCNN, PreferenceData, make_reward_model
 from rlhp.reward.nets import PAPER_CONVS, SMALL_CONVS
 from rlhp.segments import Segment, SegmentCutter
 from rlhp.store import Store
@@ -172,6 +172,49 @@ def test_reward_model_for_frames_is_the_cnn_on_observations_only() -> None:
     r1 = model.predict(obs, np.zeros(7, dtype=int))
     r2 = model.predict(obs, np.full(7, 2))
     assert r1.shape == (7,) and np.array_equal(r1, r2), "r̂ = f(o): the action is not an input"
+
+
+def test_frames_can_take_the_action_as_planes() -> None:
+    env = PRESETS[MINATAR].make_env()
+    model = make_reward_model(
+        env.observation_space, env.action_space, RewardFitConfig(inputs="obs+action"), 0.05
+    )
+    n = int(env.action_space.n)
+    env.close()
+    feats = model.encoder.numpy(np.ones((5, 4, 10, 10), dtype=np.uint8), np.array([0, 1, 2, 0, 1]))
+    assert feats.shape == (5, 4 + n, 10, 10)
+    assert np.array_equal(feats[:, 4:, 3, 7], np.eye(n, dtype=np.float32)[[0, 1, 2, 0, 1]])
+    obs = np.random.default_rng(0).integers(0, 2, (7, 4, 10, 10), dtype=np.uint8)
+    r1 = model.predict(obs, np.zeros(7, dtype=int))
+    r2 = model.predict(obs, np.full(7, 2))
+    assert not np.allclose(r1, r2), "r̂ = f(o, a): the action is an input"
+
+
+def test_only_a_reward_model_that_sees_the_action_learns_a_reward_of_the_action() -> None:
+    # A game where firing scores, whatever the frame shows (MinAtar: a shot at an alien above):
+    # the frames alone carry nothing about the preference, the frames and actions all of it.
+    rng = np.random.default_rng(0)
+    env = PRESETS[MINATAR].make_env()
+    space, actions = env.observation_space, env.action_space
+    env.close()
+    segs = []
+    for i in range(200):
+        act = rng.integers(0, 3, 6)
+        obs = rng.integers(0, 2, (6, 4, 10, 10), dtype=np.uint8)
+        segs.append(Segment(obs, act, (act == 2).astype(np.float64), id=i))
+    pairs = [
+        (a, b, float(a.true_return > b.true_return), k)
+        for k, (a, b) in enumerate(zip(segs[::2], segs[1::2], strict=True))
+        if a.true_return != b.true_return
+    ]
+    data = PreferenceData.build(pairs, 0.3)
+    accuracy = {}
+    for inputs in ("obs", "obs+action"):
+        cfg = RewardFitConfig(inputs=inputs, batch_size=16, ensemble_size=1)
+        model = make_reward_model(space, actions, cfg)
+        model.fit(data, epochs=20)
+        accuracy[inputs] = model.accuracy(data, np.flatnonzero(data.is_val))
+    assert accuracy["obs+action"] > 0.85 and accuracy["obs"] < 0.7, accuracy
 
 
 # -- frames in the store --------------------------------------------------------------------

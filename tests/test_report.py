@@ -8,11 +8,19 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rlhp.cli import main
 from rlhp.errors import RlhpError
-from rlhp.report import TABLE_COLUMNS, find_runs, make_report, score_panels, variant_of
+from rlhp.report import (
+    TABLE_COLUMNS,
+    find_runs,
+    intervals,
+    make_report,
+    score_panels,
+    variant_of,
+)
 
 HEADER = "env_steps,labels_used,true_return_mean,true_return_std,wall_seconds\n"
 
@@ -234,3 +242,14 @@ def test_the_all_tasks_panel_keeps_only_budgets_every_task_has(tmp_path: Path) -
     ]
     assert [r["labels"] for r in panels[0][1]] == [100, 700]
     assert [r["labels"] for r in panels[2][1]] == ["700"]  # 100 is A's alone
+
+
+def test_intervals_over_several_tasks_do_not_depend_on_numpys_global_state() -> None:
+    scores = np.array([[0.1, 0.5], [0.7, 0.9], [1.2, 0.3]])  # 3 runs × 2 tasks
+    np.random.seed(5)
+    first = intervals(scores, reps=2_000)
+    np.random.seed(7)
+    after = np.random.random()
+    np.random.seed(7)
+    assert intervals(scores, reps=2_000) == first
+    assert np.random.random() == after, "the global generator is given back as it was"

@@ -169,3 +169,20 @@ def test_micro_batches_take_the_same_step_in_pieces(loss):
     np.testing.assert_allclose(in_pieces, fitted, rtol=1e-4, atol=1e-5)
     moved = np.abs(fitted - start._raw_steps(obs, act).detach().numpy()).mean()
     assert moved > 100 * np.abs(in_pieces - fitted).max() and moved > 0.05
+
+
+def test_a_reward_of_the_observation_alone_ignores_the_action():
+    obs_space = gym.spaces.Box(-1, 1, (3,), np.float32)
+    act_space = gym.spaces.Box(-1, 1, (2,), np.float32)
+    rng = np.random.default_rng(7)
+    obs = rng.normal(size=(6, 3)).astype(np.float32)
+    a1, a2 = rng.normal(size=(2, 6, 2)).astype(np.float32)
+    both = make_reward_model(obs_space, act_space, RewardFitConfig(ensemble_size=2), seed=0)
+    alone = make_reward_model(
+        obs_space, act_space, RewardFitConfig(ensemble_size=2, inputs="obs"), seed=0
+    )
+    assert both.encoder.dim == 5 and alone.encoder.dim == 3  # type: ignore[attr-defined]
+    assert not np.allclose(both.predict(obs, a1), both.predict(obs, a2))
+    np.testing.assert_array_equal(alone.predict(obs, a1), alone.predict(obs, a2))
+    with pytest.raises(ValueError, match="obs or obs\\+action"):
+        make_reward_model(obs_space, act_space, RewardFitConfig(inputs="action"))

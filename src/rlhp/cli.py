@@ -148,6 +148,13 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         "crowd:...; default 1)",
     )
     p.add_argument(
+        "--reward-inputs",
+        choices=("obs", "obs+action"),
+        default=None,
+        help="what r̂ sees (default: the preset's; the paper's obs+action on MuJoCo, frames "
+        "alone on Atari, frames and action on MinAtar)",
+    )
+    p.add_argument(
         "--equal-labellers",
         action="store_true",
         help="trust every labeller alike (the paper's ε for all answers) instead of weighting "
@@ -249,6 +256,8 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         cfg.fit.pretrain_epochs = args.pretrain_epochs
     if args.equal_labellers:
         cfg.fit.labeller_weights = False
+    if args.reward_inputs is not None:
+        cfg.fit.inputs = args.reward_inputs
     cfg.validate()
     return cfg
 

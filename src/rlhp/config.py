@@ -83,6 +83,9 @@ class RewardFitConfig:
     loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
     # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
     output: str = "linear"
+    # What r̂ sees: "obs+action" or "obs"; None: the paper's choice for the space, obs ‖ action
+    # on MuJoCo (A.1) and the frames alone on Atari (A.2). MinAtar's preset takes the action.
+    inputs: str | None = None
     # With several labellers, each answer's ε is its labeller's estimated error rate
     # (rlhp.reliability); False keeps the one ε above for everyone (--equal-labellers).
     labeller_weights: bool = True
@@ -267,6 +270,8 @@ class TrainConfig:
                 )
         if self.fit.micro_batch is not None and self.fit.micro_batch < 1:
             raise RlhpError(f"micro_batch must be positive, got {self.fit.micro_batch}")
+        if self.fit.inputs not in (None, "obs", "obs+action"):
+            raise RlhpError(f"unknown reward inputs {self.fit.inputs!r}; choose obs or obs+action")
         if self.fit.output not in ("linear", "tanh"):
             raise RlhpError(f"unknown reward output {self.fit.output!r}; choose linear or tanh")
 

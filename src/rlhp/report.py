@@ -242,11 +242,19 @@ def intervals(
     def both(x: np.ndarray) -> np.ndarray:
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # arch: RandomState is deprecated
-        point, ci = library.get_interval_estimates(
-            {"s": scores}, both, reps=reps, random_state=np.random.RandomState(seed)
-        )
+    # rliable's stratified bootstrap draws part of its resamples from NumPy's global generator
+    # whatever ``random_state`` says (the aggregate over several tasks moved between runs):
+    # seed that too, and give it back as it was.
+    global_state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)  # arch: RandomState is deprecated
+            point, ci = library.get_interval_estimates(
+                {"s": scores}, both, reps=reps, random_state=np.random.RandomState(seed)
+            )
+    finally:
+        np.random.set_state(global_state)
     p, c = point["s"], ci["s"]
     return {
         "iqm": (float(p[0]), float(c[0, 0]), float(c[1, 0])),
@@ -426,6 +434,7 @@ def fewest_reaching(points: Sequence[tuple[float, float]], goal: float) -> float
 def goal_cell(found: float | None, smallest: float, largest: float) -> str:
     """A labels-to-goal cell: ``> largest`` when not reached, ``≤ smallest`` when reached
     already at the smallest budget, else the budget."""
+
     def text(x: float) -> str:
         return str(int(x)) if float(x).is_integer() else f"{x:g}"
 

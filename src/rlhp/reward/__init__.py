@@ -41,7 +41,8 @@ def make_reward_model(
     Input shapes come from the spaces. Frames (a ``(C, H, W)`` integer Box: Atari's stacked
     grayscale, MinAtar's grid) get the paper's CNN on the observation alone (A.2; one
     convolution for frames too small for four); every other space the paper's MuJoCo MLP (A.1)
-    on flat ``obs ‖ action`` features.
+    on flat ``obs ‖ action`` features. ``cfg.inputs`` overrides whether the action is an input
+    (for frames, as constant planes: :class:`FrameEncoder`).
 
     Raises:
         TypeError: a space the reward networks cannot take.
@@ -49,12 +50,14 @@ def make_reward_model(
     torch.manual_seed(seed)  # the members' initial weights
     net: EnsembleNetwork
     encoder: FeatureEncoder | FrameEncoder
+    if cfg.inputs not in (None, "obs", "obs+action"):
+        raise ValueError(f"reward inputs must be obs or obs+action, got {cfg.inputs!r}")
     if is_image_space(observation_space):
-        encoder = FrameEncoder(observation_space, action_space)
+        encoder = FrameEncoder(observation_space, action_space, cfg.inputs == "obs+action")
         c, h, w = encoder.shape
         net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)
     else:
-        encoder = FeatureEncoder(observation_space, action_space)
+        encoder = FeatureEncoder(observation_space, action_space, cfg.inputs != "obs")
         net = EnsembleMLP(
             cfg.ensemble_size,
             encoder.dim,

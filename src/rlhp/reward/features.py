@@ -13,10 +13,12 @@ class FeatureEncoder:
 
     Observations of any dtype (float, or uint8/bool frames) are cast to float32 here, at the
     network's input, and nowhere before: segments keep the env's dtype. Discrete actions are
-    one-hot.
+    one-hot. ``with_actions=False`` leaves the action out (r̂ of the observation alone).
     """
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+    def __init__(
+        self, observation_space: gym.Space, action_space: gym.Space, with_actions: bool = True
+    ) -> None:
         if observation_space.shape is None:
             raise TypeError(
                 f"unsupported observation space for the reward model: {observation_space}"
@@ -31,6 +33,9 @@ class FeatureEncoder:
             self.act_dim = int(np.prod(action_space.shape))
         else:
             raise TypeError(f"unsupported action space for the reward model: {action_space}")
+        self.with_actions = with_actions
+        if not with_actions:
+            self.act_dim = 0
         self.dim = self.obs_dim + self.act_dim
         # The shape of one step's features, and whether the model standardises them with
         # statistics of its first training data.
@@ -42,6 +47,8 @@ class FeatureEncoder:
         obs = np.asarray(obs, dtype=np.float32)
         lead = obs.shape[: obs.ndim - len(self.obs_shape)]
         o = obs.reshape(*lead, self.obs_dim)
+        if not self.with_actions:
+            return o
         if self.n_actions is not None:
             a = np.eye(self.n_actions, dtype=np.float32)[np.asarray(actions, dtype=np.int64)]
         else:
@@ -53,6 +60,8 @@ class FeatureEncoder:
         obs = np.asarray(obs, dtype=np.float32)
         lead = obs.shape[: obs.ndim - len(self.obs_shape)]
         o = torch.as_tensor(obs).reshape(*lead, self.obs_dim)
+        if not self.with_actions:
+            return o
         if self.n_actions is not None:
             a = F.one_hot(torch.as_tensor(np.asarray(actions, dtype=np.int64)), self.n_actions)
             a = a.reshape(*lead, self.n_actions).float()
@@ -73,22 +82,49 @@ def is_image_space(space: gym.Space) -> bool:
 
 class FrameEncoder:
     """Frames ``(..., C, H, W)`` as float32 in [0, 1] (divided by the space's high, 255 for
-    Atari, 1 for MinAtar); the action is not an input. Paper A.2: on Atari "the reward predictor
-    ... takes as input the stacked frames" only (r̂ = f(o))."""
+    Atari, 1 for MinAtar). Paper A.2: on Atari "the reward predictor ... takes as input the
+    stacked frames" only (r̂ = f(o)), the default here.
+
+    ``with_actions=True`` adds a discrete action as ``n`` planes, one-hot, each constant over
+    the frame: ``(C + n, H, W)``. It is for games without frame skip, such as MinAtar's, where
+    an action's consequence lands in the same step (MinAtar SpaceInvaders: a shot at an alien
+    in the row above scores, a step that leaves a bullet's column survives): from the frame
+    alone r̂ can give such a state only the average of its actions, and so cannot tell the
+    agent which action scores or dodges.
+    """
 
     standardize = False
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+    def __init__(
+        self, observation_space: gym.Space, action_space: gym.Space, with_actions: bool = False
+    ) -> None:
         if not is_image_space(observation_space):
             raise TypeError(f"not a space of frames: {observation_space}")
         assert isinstance(observation_space, gym.spaces.Box)
         self.obs_shape = tuple(observation_space.shape)
-        self.shape = self.obs_shape
         self.scale = float(np.max(observation_space.high)) or 1.0
-        self.dim = int(np.prod(self.obs_shape))
+        self.n_actions = 0
+        if with_actions:
+            if not isinstance(action_space, gym.spaces.Discrete):
+                raise TypeError(
+                    f"r̂ on frames takes the action as planes for discrete actions only, "
+                    f"not {action_space}"
+                )
+            self.n_actions = int(action_space.n)
+        c, h, w = self.obs_shape
+        self.shape: tuple[int, ...] = (c + self.n_actions, h, w)
+        self.dim = int(np.prod(self.shape))
 
     def numpy(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return np.asarray(obs, dtype=np.float32) / np.float32(self.scale)
+        frames = np.asarray(obs, dtype=np.float32) / np.float32(self.scale)
+        if not self.n_actions:
+            return frames
+        lead = frames.shape[: frames.ndim - 3]
+        onehot = np.eye(self.n_actions, dtype=np.float32)[np.asarray(actions, dtype=np.int64)]
+        planes = np.broadcast_to(
+            onehot.reshape(*lead, self.n_actions, 1, 1), (*lead, self.n_actions, *self.shape[1:])
+        )
+        return np.concatenate([frames, planes], axis=-3)
 
     def __call__(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(self.numpy(obs, actions))
