@@ -369,6 +369,7 @@ def test_atari_and_minatar_start_with_no_other_option() -> None:
     assert plan.preset.segment_steps == 25
     minatar = config_from_args(parser.parse_args(["train", "--env", MINATAR, "--labels", "300"]))
     assert minatar.labels == 300 and minatar.algo == "ppo"
+    assert plan_run(minatar).preset.reward_std == 0.3  # the games' own scale, not Atari's 0.05
     baseline = config_from_args(parser.parse_args(["train", "--env", PONG, "--reward", "true"]))
     assert baseline.reward == "true"
     mujoco = config_from_args(parser.parse_args(["train"]))

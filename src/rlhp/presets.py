@@ -533,13 +533,21 @@ _MINATAR_INSTRUCTIONS = {
 }
 
 
+# r̂'s standard deviation on MinAtar: about that of the games' own per-step reward (0.2-0.3 on
+# Breakout and SpaceInvaders), so that PPO's entropy bonus weighs against r̂ as it does against
+# the score in a true-reward run. The paper's 0.05 was for A2C on Atari; with it, PPO here
+# scored 4.0 / 10.7 (Breakout / SpaceInvaders, mean of 3 seeds) against 4.5 / 13.3 with 0.3
+# (docs/results.md, MinAtar).
+MINATAR_REWARD_STD = 0.3
+
+
 def _minatar(game: str) -> EnvPreset:
     return EnvPreset(
         env_id=f"MinAtar/{game}-v1",
         horizon=2_000,
         segment_steps=ATARI_SEGMENT_STEPS,
         label_rate_c=ATARI_LABEL_RATE_C / 10,
-        reward_std=ATARI_REWARD_STD,
+        reward_std=MINATAR_REWARD_STD,
         n_envs=8,
         normalize=False,
         instructions=_MINATAR_INSTRUCTIONS[game],
