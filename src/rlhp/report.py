@@ -600,11 +600,10 @@ def plot_score_vs_labels(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    learned = [r for r in rows if r["labels"] != "" and math.isfinite(r["normalised_score_iqm"])]
-    if not learned:
-        return []
     panels = score_panels(rows, aggregate)
-    variants = sorted({r["variant"] for r in learned})
+    if not panels:
+        return []
+    variants = sorted({r["variant"] for _, panel_rows, _ in panels for r in panel_rows})
     colours = {v: plt.get_cmap("tab10")(i % 10) for i, v in enumerate(variants)}
     fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
     for ax, (title, panel_rows, key) in zip(axes.flat, panels, strict=True):
