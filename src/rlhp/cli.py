@@ -149,10 +149,10 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--reward-inputs",
-        choices=("obs", "obs+action"),
+        choices=C.REWARD_INPUTS,
         default=None,
-        help="what r̂ sees (default: the preset's; the paper's obs+action on MuJoCo, frames "
-        "alone on Atari, frames and action on MinAtar)",
+        help="what r̂ sees (default: the paper's, obs+action on MuJoCo and the frames alone on "
+        "Atari and MinAtar; on frames an action is given as one-hot planes)",
     )
     p.add_argument(
         "--equal-labellers",

@@ -16,6 +16,8 @@ from rlhp.teachers import CROWD_PREFIX, RANKING_TEACHERS, SIMULATED_TEACHERS, pa
 SELECTIONS = tuple(SELECTORS)
 SYNTHETIC_TEACHERS = tuple(SIMULATED_TEACHERS)
 DEVICES = ("auto", "cpu", "cuda")
+# What r̂ may see (RewardFitConfig.inputs; None: the paper's choice for the space).
+REWARD_INPUTS = ("obs", "obs+action")
 ABLATIONS = (
     "random-queries",
     "no-ensemble",
@@ -84,7 +86,7 @@ class RewardFitConfig:
     # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
     output: str = "linear"
     # What r̂ sees: "obs+action" or "obs"; None: the paper's choice for the space, obs ‖ action
-    # on MuJoCo (A.1) and the frames alone on Atari (A.2). MinAtar's preset takes the action.
+    # on MuJoCo (A.1) and the frames alone on Atari (A.2) and MinAtar.
     inputs: str | None = None
     # With several labellers, each answer's ε is its labeller's estimated error rate
     # (rlhp.reliability); False keeps the one ε above for everyone (--equal-labellers).
@@ -270,7 +272,7 @@ class TrainConfig:
                 )
         if self.fit.micro_batch is not None and self.fit.micro_batch < 1:
             raise RlhpError(f"micro_batch must be positive, got {self.fit.micro_batch}")
-        if self.fit.inputs not in (None, "obs", "obs+action"):
+        if self.fit.inputs is not None and self.fit.inputs not in REWARD_INPUTS:
             raise RlhpError(f"unknown reward inputs {self.fit.inputs!r}; choose obs or obs+action")
         if self.fit.output not in ("linear", "tanh"):
             raise RlhpError(f"unknown reward output {self.fit.output!r}; choose linear or tanh")

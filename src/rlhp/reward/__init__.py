@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import torch
 
-from rlhp.config import RewardFitConfig
+from rlhp.config import REWARD_INPUTS, RewardFitConfig
 from rlhp.reward.data import PairTarget, PreferenceData
 from rlhp.reward.features import FeatureEncoder, FrameEncoder, is_image_space
 from rlhp.reward.losses import AdaptiveL2, preference_loss
@@ -50,7 +50,7 @@ def make_reward_model(
     torch.manual_seed(seed)  # the members' initial weights
     net: EnsembleNetwork
     encoder: FeatureEncoder | FrameEncoder
-    if cfg.inputs not in (None, "obs", "obs+action"):
+    if cfg.inputs is not None and cfg.inputs not in REWARD_INPUTS:
         raise ValueError(f"reward inputs must be obs or obs+action, got {cfg.inputs!r}")
     if is_image_space(observation_space):
         encoder = FrameEncoder(observation_space, action_space, cfg.inputs == "obs+action")
