@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from rlhp.cli import main
 from rlhp.errors import RlhpError
@@ -81,6 +82,26 @@ def test_variant_budgets_envs_and_env_placeholder() -> None:
     ]
 
 
+def test_a_named_true_reward_variant_is_one_baseline_per_seed() -> None:
+    # YAML reads `reward: true` as a boolean: the cell must still say `--reward true`, and the
+    # baseline run once per seed, not once per label budget.
+    spec = parse_spec(
+        yaml.safe_load(
+            """
+            envs: {HalfCheetah-v5: 1000}
+            labels: [100, 200]
+            seeds: 2
+            variants: [{name: true-sac, args: {reward: true, algo: sac}}, full]
+            """
+        )
+    )
+    baselines = [c for c in spec.cells() if c.variant == "true-sac"]
+    assert sorted(c.run_dir("OUT").name for c in baselines) == ["true-sac-s0", "true-sac-s1"]
+    cmd = baselines[0].command("OUT")
+    assert cmd[cmd.index("--reward") + 1] == "true"
+    assert cmd[cmd.index("--algo") + 1] == "sac"
+
+
 @pytest.mark.parametrize(
     "data, message",
     [
@@ -95,6 +116,8 @@ def test_variant_budgets_envs_and_env_placeholder() -> None:
             "not in 'envs'",
         ),
         ({"envs": {"Hopper-v5": 10}, "variants": [{"name": "x", "labels": [0]}]}, "integers"),
+        ({"envs": {"Hopper-v5": 10}, "args": {"no-such-option": 1}}, "not an option"),
+        ({"envs": {"Hopper-v5": 10}, "args": {"sync": 3}}, "is a switch"),
     ],
 )
 def test_bad_specs_are_one_line_errors(data: dict, message: str) -> None:

@@ -547,7 +547,28 @@ def _parse_args(raw: Any, where: str) -> dict[str, Any]:
         raise RlhpError(
             f"{where}: {', '.join(sorted(reserved))} are set by the spec's structure, not 'args'"
         )
+    options = _train_options()
+    for key, value in args.items():
+        action = options.get(key)
+        if action is None:
+            raise RlhpError(f"{where}: --{key} is not an option of `rlhp train`")
+        if action.nargs == 0:
+            if not isinstance(value, bool):
+                raise RlhpError(f"{where}: --{key} is a switch; give it true or false")
+        elif isinstance(value, bool):
+            # YAML reads `reward: true` as a boolean; the option takes the word.
+            args[key] = str(value).lower()
     return args
+
+
+def _train_options() -> dict[str, argparse.Action]:
+    """`rlhp train`'s options by name (without the dashes), from its own parser."""
+    from rlhp.cli import add_train_parser
+
+    subparsers = argparse.ArgumentParser().add_subparsers()
+    add_train_parser(subparsers)
+    train = subparsers.choices["train"]
+    return {o.lstrip("-"): a for a in train._actions for o in a.option_strings}
 
 
 def _option_words(options: dict[str, Any]) -> Iterable[str]:
