@@ -231,6 +231,18 @@ def test_status_of_a_finished_run(pendulum, capsys):
     assert "60 given" in out and "finished" in out
 
 
+def test_status_of_an_unfinished_true_reward_run_counts_its_evaluated_steps(tmp_path, capsys):
+    run_dir = tmp_path / "true"
+    train(TrainConfig(env_id="Pendulum-v1", steps=2000, reward="true", eval_every=1000,
+                      checkpoint_every=10_000, progress=False, run_dir=str(run_dir)))  # fmt: skip
+    (run_dir / "summary.json").unlink()  # as if it had been stopped after its last evaluation
+    code, out, err = run_main(capsys, "status", str(run_dir), "--json")
+    assert code == 0, err
+    status = json.loads(out)
+    assert status["state"] != "finished" and status["env_steps"] == 2000
+    assert status["steps_per_second"] > 0
+
+
 def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
     run_dir = tmp_path / "live"
     proc = subprocess.Popen(

@@ -265,6 +265,12 @@ def run_status(run_dir: str | Path, now: float | None = None) -> RunStatus:
     # The policy reports its steps each round; the newest checkpoint may be further along.
     if status.checkpoints:
         status.env_steps = max(status.env_steps, status.checkpoints[-1])
+    # A true-reward run records no segments: its evaluations say how far it has come.
+    if status.evaluations:
+        last = status.evaluations[-1]
+        status.env_steps = max(status.env_steps, int(last.get("env_steps", 0)))
+        if rate is None and last.get("wall_seconds", 0) > 0:
+            rate = last.get("env_steps", 0) / last["wall_seconds"]
     for path in (rundir.db, rundir.db.with_name(rundir.db.name + "-wal")):
         if path.exists():
             times.append(path.stat().st_mtime)
