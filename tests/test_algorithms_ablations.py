@@ -132,3 +132,49 @@ def test_the_reward_changes_only_between_rollouts(tmp_path):
     assert start > 0 and len(versions) == (STEPS - start) // 20
     assert all(len(v) == 1 for v in versions.values()), versions
     assert len({fits for _, fits in seen}) > 10  # it did refit, many times
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c"])
+def test_r_hat_for_a_whole_rollout_at_once_is_r_hat_step_by_step(algo):
+    """The per-rollout pass gives the rollout buffer the rewards, returns and advantages the
+    per-step one does, SB3's bootstrap at Pendulum's 200-step time limit included."""
+    from types import SimpleNamespace
+
+    from stable_baselines3 import A2C, PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rlhp.callbacks import RolloutReward
+    from rlhp.config import RewardFitConfig
+    from rlhp.presets import get_preset
+    from rlhp.reward import make_reward_model
+    from rlhp.reward_wrapper import LearnedRewardVecEnv
+
+    preset = get_preset("Pendulum-v1")
+    probe = preset.make_env()
+    model = make_reward_model(probe.observation_space, probe.action_space, RewardFitConfig(),
+                              1.0, 0)  # fmt: skip
+
+    class Counted:  # r̂ itself, counting its calls
+        calls = 0
+
+        def predict(self, obs, actions):
+            self.calls += 1
+            return model.predict(obs, actions)
+
+    def rollout(per_rollout: bool):
+        counted = Counted()
+        venv = LearnedRewardVecEnv(DummyVecEnv([preset.make_env] * 2), counted.predict, 25)
+        kind, n_steps = (PPO, 256) if algo == "ppo" else (A2C, 210)
+        agent = kind("MlpPolicy", venv, n_steps=n_steps, seed=0, device="cpu")
+        run = SimpleNamespace(reward_env=venv, model=counted, train_env=venv)
+        callback = RolloutReward(run) if per_rollout else None  # type: ignore[arg-type]
+        agent.learn(total_timesteps=2 * n_steps, callback=callback)
+        buffer = agent.rollout_buffer
+        return counted.calls, buffer.rewards, buffer.returns, buffer.advantages, n_steps
+
+    calls, *step_by_step, n_steps = rollout(per_rollout=False)
+    assert calls == n_steps
+    calls, *at_once, _ = rollout(per_rollout=True)
+    assert calls == 1
+    for got, want in zip(at_once, step_by_step, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)

@@ -6,6 +6,7 @@ import warnings
 from typing import TYPE_CHECKING
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
 from rlhp.errors import RlhpError
 
@@ -41,6 +42,47 @@ class Coordinate(_RunCallback):
         if self.run.coordinator is not None:
             self.run.coordinator.on_step(self.run.reward_env.env_steps)
         return True
+
+
+class RolloutReward(_RunCallback):
+    """r̂ for a whole rollout in one pass at its end (on-policy agents; the reward wrapper's
+    ``per_rollout``): added to the rollout buffer's rewards, then the returns and advantages
+    are computed again. One batch of ``n_steps × n_envs`` inputs costs a fraction of as many
+    small ones (MinAtar: 1,024 frames against 128 calls of 8)."""
+
+    def _on_training_start(self) -> None:
+        run = self.run
+        # Only r̂ itself (not PEBBLE's state-entropy reward, which remembers the states it
+        # saw), and only where the agent sees the wrapper's rewards as they are: VecNormalize
+        # scales them step by step.
+        run.reward_env.per_rollout = (
+            isinstance(self.model, OnPolicyAlgorithm)
+            and run.model is not None
+            and run.reward_env.reward_fn == run.model.predict
+            and run.train_env is run.reward_env
+        )
+
+    def _on_training_end(self) -> None:
+        self.run.reward_env.per_rollout = False
+        self.run.reward_env.discard_rollout()
+
+    def _on_rollout_start(self) -> None:
+        self.run.reward_env.discard_rollout()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        rewards = self.run.reward_env.rollout_rewards()
+        if rewards is None:
+            return
+        assert isinstance(self.model, OnPolicyAlgorithm)
+        buffer = self.model.rollout_buffer
+        assert rewards.shape == buffer.rewards.shape, (rewards.shape, buffer.rewards.shape)
+        buffer.rewards += rewards
+        buffer.compute_returns_and_advantage(
+            last_values=self.locals["values"], dones=self.locals["dones"]
+        )
 
 
 class Evaluate(_RunCallback):
@@ -103,10 +145,12 @@ class StepBudget(_RunCallback):
 
 
 def run_callbacks(run: Run) -> CallbackList:
-    """In this order: steps, asking and fitting, evaluation, video, checkpoint, budget."""
+    """In this order: steps, r̂ per rollout, asking and fitting, evaluation, video, checkpoint,
+    budget."""
     return CallbackList(
         [
             TrackSteps(run),
+            RolloutReward(run),
             Coordinate(run),
             Evaluate(run),
             RecordVideo(run),

@@ -41,6 +41,12 @@ class LearnedRewardVecEnv(VecEnvWrapper):
     of) never reaches the agent: it gets 0 for that step instead, counted in
     ``nonfinite_rewards`` and logged once. (Raising would stop a run of days over one step; one
     NaN reward would poison the agent's value estimates for good.)
+
+    With ``per_rollout`` set (on-policy agents, whose r̂ changes only between rollouts; see
+    :class:`rlhp.callbacks.RolloutReward`), steps return 0 and keep their observations and
+    actions; :meth:`rollout_rewards` then computes r̂ for the whole rollout in one pass, which
+    the agent adds to what its rollout buffer holds (0, or SB3's bootstrap at a time limit).
+    The rewards are the per-step ones: the same model on the same inputs, batched.
     """
 
     def __init__(
@@ -58,9 +64,35 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.nonfinite_rewards = 0  # steps whose r̂ was NaN or inf, given 0 instead
         self._obs: Any = None
         self._actions: np.ndarray | None = None
+        self.per_rollout = False
+        self._pending: list[tuple[Any, np.ndarray]] = []
 
     def set_reward_fn(self, reward_fn: RewardFn | None) -> None:
         self.reward_fn = reward_fn
+
+    def discard_rollout(self) -> None:
+        """Forget the steps kept for :meth:`rollout_rewards` (a rollout that did not finish)."""
+        self._pending = []
+
+    def rollout_rewards(self) -> np.ndarray | None:
+        """r̂ of the steps since the last call, ``(steps, n_envs)``; ``None`` if none were kept."""
+        if not self._pending:
+            return None
+        assert self.reward_fn is not None
+        obs = np.concatenate([o for o, _ in self._pending])
+        actions = np.concatenate([a for _, a in self._pending])
+        rewards = self._checked(np.asarray(self.reward_fn(obs, actions), dtype=np.float32))
+        self._pending = []
+        return rewards.reshape(-1, self.num_envs)
+
+    def _checked(self, rewards: np.ndarray) -> np.ndarray:
+        bad = ~np.isfinite(rewards)
+        if bad.any():
+            rewards = np.where(bad, np.float32(0.0), rewards)
+            if self.nonfinite_rewards == 0:
+                log.warning("r̂ is not finite (NaN or inf) for a step; the agent gets 0")
+            self.nonfinite_rewards += int(bad.sum())
+        return rewards
 
     def reset(self) -> Any:
         self._obs = self.venv.reset()
@@ -83,16 +115,14 @@ class LearnedRewardVecEnv(VecEnvWrapper):
                 self.on_segments(done)
         if self.reward_fn is None:
             dones = self._game_ends(dones, infos)
+        elif self.per_rollout:
+            self._pending.append((self._obs, self._actions))
+            rewards = np.zeros(self.num_envs, dtype=np.float32)
         else:
             # One batched forward pass for the whole VecEnv step.
             rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
             assert rewards.shape == (self.num_envs,), f"r̂ has shape {rewards.shape}"
-            bad = ~np.isfinite(rewards)
-            if bad.any():
-                rewards = np.where(bad, np.float32(0.0), rewards)
-                if self.nonfinite_rewards == 0:
-                    log.warning("r̂ is not finite (NaN or inf) for a step; the agent gets 0")
-                self.nonfinite_rewards += int(bad.sum())
+            rewards = self._checked(rewards)
         self._obs = obs
         self.env_steps += self.num_envs
         return obs, rewards, dones, infos
