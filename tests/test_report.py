@@ -253,3 +253,20 @@ def test_intervals_over_several_tasks_do_not_depend_on_numpys_global_state() -> 
     np.random.seed(7)
     assert intervals(scores, reps=2_000) == first
     assert np.random.random() == after, "the global generator is given back as it was"
+
+
+def test_each_algorithm_is_scored_against_its_own_true_reward_runs(tmp_path: Path) -> None:
+    # PPO's baseline reaches 110, SAC's 210: a SAC run at 110 is at 0.5 of its own agent's.
+    true = {"reward": "true", "labels_budget": 0, "reward_val_accuracy": None}
+    write_run(tmp_path, "t0", [(0, 10.0), (100, 110.0)], **true)
+    write_run(tmp_path, "ts0", [(0, 10.0), (100, 210.0)], variant="true-sac", algo="sac", **true)
+    write_run(tmp_path, "f0", [(0, 10.0), (100, 60.0)])
+    write_run(tmp_path, "p0", [(0, 10.0), (100, 110.0)], variant="pebble", algo="sac")
+    write_run(tmp_path, "a0", [(0, 10.0), (100, 35.0)], variant="a2c", algo="a2c")
+    result = make_report([tmp_path], tmp_path / "r")
+    rows = {r["variant"]: r for r in result.rows}
+    assert rows["full"]["normalised_score_mean"] == pytest.approx(0.5)
+    assert rows["pebble"]["normalised_score_mean"] == pytest.approx(0.5)
+    assert rows["true-sac"]["normalised_score_mean"] == pytest.approx(1.0)
+    # No A2C baseline: the task's `true` one.
+    assert rows["a2c"]["normalised_score_mean"] == pytest.approx(0.25)

@@ -7,7 +7,8 @@ budget) and by *line* (variant and label budget); seeds are the repeats inside a
 The score the table reports is the paper's comparison in one number per run:
 ``(R − R_random) / (R_true − R_random)``, where ``R`` is the run's final true return,
 ``R_random`` the return of a random policy on the task and ``R_true`` the mean final return of
-the true-reward baseline runs of the same task and step budget. Both come from the baseline's
+the true-reward baseline runs of the same task and step budget (of the same algorithm where
+there are such runs: PEBBLE's SAC against SAC on the true reward). Both come from the baseline's
 runs (their ``random_return``), so that a peer run measured on another version of the task (the
 imitation library runs the ``-v4`` MuJoCo tasks) does not move everyone else's scale. 1.0 means
 "as good as RL on the true reward", 0.0 "as good as acting at random".
@@ -262,20 +263,38 @@ def intervals(
     }
 
 
+def _algo(g: Group) -> str | None:
+    algos = {r.summary.get("algo") for r in g.runs}
+    return str(algos.pop()) if len(algos) == 1 else None
+
+
 def run_scores(groups: Sequence[Group]) -> dict[tuple[tuple[str, int], str], list[float]]:
-    """Each group's normalised scores, in the order of its runs (by seed)."""
+    """Each group's normalised scores, in the order of its runs (by seed).
+
+    A run is scored against the true-reward runs of its own task, steps and algorithm where
+    there are some (PEBBLE's SAC against SAC on the true reward), else against the ``true``
+    baseline of the task.
+    """
     random_return: dict[tuple[str, int], float] = {}
     true_return: dict[tuple[str, int], float] = {}
+    by_algo: dict[tuple[tuple[str, int], str | None], float] = {}
     by_task: dict[tuple[str, int], list[Run]] = defaultdict(list)
     for g in groups:
         by_task[g.task].extend(g.runs)
+        if g.labels is not None:
+            continue
+        mean = _mean(r.summary.get("true_return") for r in g.runs)
         if g.variant == TRUE_VARIANT:
-            true_return[g.task] = _mean(r.summary.get("true_return") for r in g.runs)
+            true_return[g.task] = mean
+        key = (g.task, _algo(g))
+        if g.variant == TRUE_VARIANT or key not in by_algo:
+            by_algo[key] = mean
     for task, runs in by_task.items():
         random_return[task] = _random_return(runs)
     out = {}
     for g in groups:
-        lo, hi = random_return[g.task], true_return.get(g.task, math.nan)
+        lo = random_return[g.task]
+        hi = by_algo.get((g.task, _algo(g)), true_return.get(g.task, math.nan))
         span = hi - lo
         runs = sorted(g.runs, key=lambda r: (_num(r.summary.get("seed")), str(r.path)))
         # A baseline that did not beat the random policy gives the scale nothing to stand on.
@@ -293,7 +312,7 @@ def aggregate_table(groups: Sequence[Group], reps: int = BOOTSTRAP_REPS) -> list
     lines: dict[tuple[str, int | None], list[list[float]]] = defaultdict(list)
     names: dict[tuple[str, int | None], str] = {}
     for g in groups:
-        if g.variant == TRUE_VARIANT:
+        if g.labels is None:  # a baseline (1.0 by definition)
             continue
         values = [x for x in scores[(g.task, g.line)] if math.isfinite(x)]
         if values:
@@ -509,8 +528,8 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
         )
     note = (
         "\nNormalised score: (R − R_random) / (R_true − R_random) of the final true return, "
-        "R_true the mean of the true-reward runs of the same task and steps; mean ± std over "
-        "seeds; IQM with its stratified-bootstrap 95% interval (rliable); — where there is no "
+        "R_true the mean of the true-reward runs of the same task and steps (and algorithm, "
+        "where there are such runs); mean ± std over seeds; IQM with its stratified-bootstrap 95% interval (rliable); — where there is no "
         "baseline or it did not beat the random policy.\n"
     )
     return head + "\n".join(lines) + "\n" + note
