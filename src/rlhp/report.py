@@ -529,8 +529,9 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
     note = (
         "\nNormalised score: (R − R_random) / (R_true − R_random) of the final true return, "
         "R_true the mean of the true-reward runs of the same task and steps (and algorithm, "
-        "where there are such runs); mean ± std over seeds; IQM with its stratified-bootstrap 95% interval (rliable); — where there is no "
-        "baseline or it did not beat the random policy.\n"
+        "where there are such runs); mean ± std over seeds; IQM with its stratified-bootstrap "
+        "95% interval (rliable); — where there is no baseline or it did not beat the random "
+        "policy.\n"
     )
     return head + "\n".join(lines) + "\n" + note
 

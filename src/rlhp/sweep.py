@@ -21,6 +21,7 @@ that every node sees). A failed cell is reported with the tail of its stderr; th
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -561,8 +562,10 @@ def _parse_args(raw: Any, where: str) -> dict[str, Any]:
     return args
 
 
+@functools.cache
 def _train_options() -> dict[str, argparse.Action]:
-    """`rlhp train`'s options by name (without the dashes), from its own parser."""
+    """`rlhp train`'s options by name (without the dashes), from its own parser (built once;
+    every env, variant and the spec's own ``args`` are checked against it)."""
     from rlhp.cli import add_train_parser
 
     subparsers = argparse.ArgumentParser().add_subparsers()
