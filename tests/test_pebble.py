@@ -110,6 +110,31 @@ def test_pebble_method_brings_its_settings_and_options_still_win():
     assert (paper.algo, paper.pretrain_steps, paper.fit.output) == ("ppo", 0, "linear")
 
 
+def test_reward_net_options_override_the_method_one_setting_at_a_time(capsys):
+    from rlhp.cli import build_parser, config_from_args
+
+    def config(*extra):
+        args = build_parser().parse_args(["train", "--env", "HalfCheetah-v5", *extra])
+        return config_from_args(args)
+
+    linear = config("--method", "pebble", "--reward-output", "linear")
+    assert (linear.fit.output, linear.fit.hidden, linear.segment_steps) == (
+        "linear", (128, 128, 128), 50,
+    )  # fmt: skip
+    small = config("--method", "pebble", "--reward-hidden", "64,64")
+    assert (small.fit.output, small.fit.hidden) == ("tanh", (64, 64))
+    for bad in (
+        ["--reward-hidden", "64,0"],
+        ["--reward-hidden", "wide"],
+        ["--reward-output", "relu"],
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            config(*bad)
+        assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "expected positive widths separated by commas" in err and "invalid choice: 'relu'" in err
+
+
 def _query_steps(run_dir):
     con = sqlite3.connect(run_dir / "rlhp.sqlite")
     try:

@@ -37,6 +37,19 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
 
 
+def _widths(text: str) -> tuple[int, ...]:
+    """Layer widths written as comma-separated positive integers: ``128,128,128``."""
+    try:
+        widths = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        widths = ()
+    if not widths or min(widths) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected positive widths separated by commas (e.g. 64,64), got {text!r}"
+        )
+    return widths
+
+
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """``RUN_DIR`` and ``--checkpoint STEP``: the arguments of the commands that read a run."""
     p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
@@ -105,6 +118,18 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         type=_integer,
         default=None,
         help="epochs of reward pre-training on the first labels (default: 200, the paper's)",
+    )
+    p.add_argument(
+        "--reward-hidden",
+        type=_widths,
+        default=None,
+        help="r̂'s hidden layers on vector observations, e.g. 64,64 (the paper's) or 128,128,128",
+    )
+    p.add_argument(
+        "--reward-output",
+        choices=C.REWARD_OUTPUTS,
+        default=None,
+        help="r̂'s last layer: linear (the paper's) or tanh, bounded (PEBBLE's)",
     )
     p.add_argument(
         "--label-window",
@@ -277,6 +302,10 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         if args.pretrain_epochs < 1:
             raise RlhpError(f"--pretrain-epochs must be positive, got {args.pretrain_epochs}")
         cfg.fit.pretrain_epochs = args.pretrain_epochs
+    if args.reward_hidden is not None:
+        cfg.fit.hidden = args.reward_hidden
+    if args.reward_output is not None:
+        cfg.fit.output = args.reward_output
     if args.equal_labellers:
         cfg.fit.labeller_weights = False
     if args.reward_inputs is not None:

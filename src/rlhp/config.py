@@ -18,6 +18,8 @@ SYNTHETIC_TEACHERS = tuple(SIMULATED_TEACHERS)
 DEVICES = ("auto", "cpu", "cuda")
 # What r̂ may see (RewardFitConfig.inputs; None: the paper's choice for the space).
 REWARD_INPUTS = ("obs", "obs+action")
+# r̂'s last layer: nothing after it (the paper) or tanh (PEBBLE's).
+REWARD_OUTPUTS = ("linear", "tanh")
 ABLATIONS = (
     "random-queries",
     "no-ensemble",
@@ -276,8 +278,10 @@ class TrainConfig:
             raise RlhpError(f"micro_batch must be positive, got {self.fit.micro_batch}")
         if self.fit.inputs is not None and self.fit.inputs not in REWARD_INPUTS:
             raise RlhpError(f"unknown reward inputs {self.fit.inputs!r}; choose obs or obs+action")
-        if self.fit.output not in ("linear", "tanh"):
+        if self.fit.output not in REWARD_OUTPUTS:
             raise RlhpError(f"unknown reward output {self.fit.output!r}; choose linear or tanh")
+        if not self.fit.hidden or min(self.fit.hidden) < 1:
+            raise RlhpError(f"reward hidden layers must be positive widths, got {self.fit.hidden}")
 
     def initial_fraction(self) -> float:
         """The share of the label budget asked for on the random policy's segments."""

@@ -16,6 +16,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from rlhp.config import REWARD_OUTPUTS
+
 
 class EnsembleNetwork(nn.Module, ABC):
     """What :class:`rlhp.reward.model.EnsembleRewardModel` needs of a network: ``k`` members,
@@ -30,7 +32,7 @@ class EnsembleNetwork(nn.Module, ABC):
 
 
 # What the last layer's output goes through: nothing (the paper) or tanh (PEBBLE's r̂).
-OUTPUTS = ("linear", "tanh")
+OUTPUTS = REWARD_OUTPUTS
 
 
 class EnsembleMLP(EnsembleNetwork):
