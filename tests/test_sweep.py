@@ -53,6 +53,31 @@ def test_spec_grid_and_names() -> None:
     assert next(c for c in cells if c.env_id == "Swimmer-v5").steps == 2000
 
 
+def test_seed_order_runs_every_cell_of_a_seed_before_the_next(tmp_path: Path, capsys) -> None:
+    data = {
+        "envs": {"Hopper-v5": 1000, "Swimmer-v5": 1000},
+        "labels": [100, 200],
+        "seeds": 3,
+        "variants": ["true", "full"],
+    }
+    spec = parse_spec(data)
+    by_spec, by_seed = spec.cells(), spec.cells("seed")
+    assert sorted(by_spec, key=str) == sorted(by_seed, key=str) and len(by_seed) == 2 * 3 * 3
+    assert [c.seed for c in by_seed] == [0] * 6 + [1] * 6 + [2] * 6
+    assert [c for c in by_spec if c.seed == 0] == by_seed[:6]  # the spec's order within a seed
+    with pytest.raises(RlhpError, match="unknown cell order"):
+        spec.cells("budget")
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(json.dumps(data))
+    out = str(tmp_path / "out")
+    assert main(["sweep", str(spec_file), "--out", out, "--seeds", "2,0", "--order", "seed",
+                 "--dry-run"]) == 0  # fmt: skip
+    lines = capsys.readouterr().out.splitlines()[:-1]
+    assert [line.split("--seed ")[1].split()[0] for line in lines] == ["0"] * 6 + ["2"] * 6
+    assert main(["sweep", str(spec_file), "--out", out, "--seeds", "5", "--dry-run"]) == 2
+    assert "--seeds: no seed 5 in the spec (0, 1, 2)" in capsys.readouterr().err
+
+
 def test_variant_budgets_envs_and_env_placeholder() -> None:
     spec = parse_spec(
         {

@@ -41,6 +41,8 @@ from rlhp.errors import RlhpError
 SPEC_KEYS = {"name", "description", "envs", "labels", "seeds", "variants", "args", "steps"}
 ENV_KEYS = {"steps", "args", "labels"}
 # Options that identify a cell; a spec sets them through its structure, never through ``args``.
+# The orders a sweep can run its cells in (``SweepSpec.cells``).
+ORDERS = ("spec", "seed")
 RESERVED_ARGS = {"env", "steps", "labels", "seed", "run-dir", "resume"}
 # Written into a cell's run directory once it finished; `rlhp report` reads the variant from it.
 CELL_FILE = "cell.json"
@@ -153,8 +155,12 @@ class SweepSpec:
     args: dict[str, Any] = field(default_factory=dict)
     description: str = ""
 
-    def cells(self) -> list[Cell]:
-        """Every cell of the grid, in a fixed order (env, variant, budget, seed)."""
+    def cells(self, order: str = "spec") -> list[Cell]:
+        """Every cell of the grid, in a fixed order: env, variant, budget, seed (``order="spec"``),
+        or every cell of the first seed before any of the next (``order="seed"``, so a grid
+        run in parts has whole seeds done first)."""
+        if order not in ORDERS:
+            raise RlhpError(f"unknown cell order {order!r}; choose {' or '.join(ORDERS)}")
         cells: list[Cell] = []
         for env_id, entry in self.envs.items():
             for variant in self.variants:
@@ -173,6 +179,8 @@ class SweepSpec:
                         cells.append(
                             Cell(env_id, variant.name, labels, seed, entry["steps"], words)
                         )
+        if order == "seed":
+            cells.sort(key=lambda cell: self.seeds.index(cell.seed))  # stable: spec order within
         return cells
 
 
@@ -327,6 +335,7 @@ def run_sweep(
     ray_address: str | None = None,
     progress: bool = True,
     on_outcome: Callable[[CellOutcome], None] | None = None,
+    order: str = "spec",
 ) -> SweepResult:
     """Run every cell of ``spec`` under ``out``, skipping those already finished.
 
@@ -339,13 +348,14 @@ def run_sweep(
             ``auto`` (an existing cluster if there is one, else a new local instance).
         progress: show a tqdm bar over cells.
         on_outcome: called with each outcome as it arrives.
+        order: the cells' order, ``spec`` or ``seed`` (see ``SweepSpec.cells``).
 
     Returns:
-        The outcomes in the spec's cell order. Also written to ``out/sweep-status.json``.
+        The outcomes in the cells' order. Also written to ``out/sweep-status.json``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cells = spec.cells()
+    cells = spec.cells(order)
     outcomes: dict[Cell, CellOutcome] = {}
     bar = _progress_bar(len(cells), spec.name, progress)
 
@@ -602,7 +612,16 @@ def _sweep_command(args: argparse.Namespace) -> int:
             names = ", ".join(v.name for v in spec.variants)
             raise RlhpError(f"--only: no variant {', '.join(unknown)} in the spec ({names})")
         spec = replace(spec, variants=[v for v in spec.variants if v.name in wanted])
-    cells = spec.cells()
+    if args.seeds:
+        seeds = [int(w) for w in args.seeds.split(",") if w.strip()]
+        unknown_seeds = sorted(set(seeds) - set(spec.seeds))
+        if unknown_seeds:
+            raise RlhpError(
+                f"--seeds: no seed {', '.join(map(str, unknown_seeds))} in the spec "
+                f"({', '.join(map(str, spec.seeds))})"
+            )
+        spec = replace(spec, seeds=[s for s in spec.seeds if s in seeds])
+    cells = spec.cells(args.order)
     if args.dry_run:
         for cell in cells:
             state = "done" if (cell.run_dir(out) / "summary.json").exists() else "todo"
@@ -611,13 +630,21 @@ def _sweep_command(args: argparse.Namespace) -> int:
         return 0
     if args.workers is not None and args.workers < 1:
         raise RlhpError(f"--workers must be positive, got {args.workers}")
-    result = run_sweep(spec, out, args.workers, args.ray, progress=not args.no_progress)
+    result = run_sweep(
+        spec, out, args.workers, args.ray, progress=not args.no_progress, order=args.order
+    )
     print(f"sweep {spec.name}: {result.summary_line()}; runs in {out}")
     for o in result.failed:
         print(f"  failed: {o.run_dir} (exit {o.returncode}; stderr in {o.log})")
     if result.outcomes:
         print(f"next: rlhp report {out}")
     return 0 if result.ok else 1
+
+
+def _seed_list(text: str) -> str:
+    if not all(w.strip().isdigit() for w in text.split(",")):
+        raise argparse.ArgumentTypeError(f"expected seeds like 0,1,2, got {text!r}")
+    return text
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -648,6 +675,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="VARIANTS",
         help="run only these variants' cells (comma-separated names from the spec)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=_seed_list,
+        default=None,
+        metavar="SEEDS",
+        help="run only these seeds' cells (comma-separated, from the spec's seeds)",
+    )
+    p.add_argument(
+        "--order",
+        choices=ORDERS,
+        default="spec",
+        help="spec: env, variant, budget, seed; seed: every cell of one seed before the next's",
     )
     p.add_argument("--dry-run", action="store_true", help="print the cells' commands and stop")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
