@@ -94,6 +94,17 @@ class RewardFitConfig:
     # (rlhp.reliability); False keeps the one ε above for everyone (--equal-labellers).
     labeller_weights: bool = True
 
+    def validate(self) -> None:
+        """Raise RlhpError on settings that cannot work."""
+        if self.micro_batch is not None and self.micro_batch < 1:
+            raise RlhpError(f"micro_batch must be positive, got {self.micro_batch}")
+        if self.inputs is not None and self.inputs not in REWARD_INPUTS:
+            raise RlhpError(f"unknown reward inputs {self.inputs!r}; choose obs or obs+action")
+        if self.output not in REWARD_OUTPUTS:
+            raise RlhpError(f"unknown reward output {self.output!r}; choose linear or tanh")
+        if not self.hidden or min(self.hidden) < 1:
+            raise RlhpError(f"reward hidden layers must be positive widths, got {self.hidden}")
+
 
 @dataclass
 class TrainConfig:
@@ -274,14 +285,7 @@ class TrainConfig:
                 raise RlhpError(
                     f"--learning-starts is for off-policy agents (sac), not {self.algo}"
                 )
-        if self.fit.micro_batch is not None and self.fit.micro_batch < 1:
-            raise RlhpError(f"micro_batch must be positive, got {self.fit.micro_batch}")
-        if self.fit.inputs is not None and self.fit.inputs not in REWARD_INPUTS:
-            raise RlhpError(f"unknown reward inputs {self.fit.inputs!r}; choose obs or obs+action")
-        if self.fit.output not in REWARD_OUTPUTS:
-            raise RlhpError(f"unknown reward output {self.fit.output!r}; choose linear or tanh")
-        if not self.fit.hidden or min(self.fit.hidden) < 1:
-            raise RlhpError(f"reward hidden layers must be positive widths, got {self.fit.hidden}")
+        self.fit.validate()
 
     def initial_fraction(self) -> float:
         """The share of the label budget asked for on the random policy's segments."""
