@@ -40,9 +40,9 @@ from rlhp.errors import RlhpError
 
 SPEC_KEYS = {"name", "description", "envs", "labels", "seeds", "variants", "args", "steps"}
 ENV_KEYS = {"steps", "args", "labels"}
-# Options that identify a cell; a spec sets them through its structure, never through ``args``.
 # The orders a sweep can run its cells in (``SweepSpec.cells``).
 ORDERS = ("spec", "seed")
+# Options that identify a cell; a spec sets them through its structure, never through ``args``.
 RESERVED_ARGS = {"env", "steps", "labels", "seed", "run-dir", "resume"}
 # Written into a cell's run directory once it finished; `rlhp report` reads the variant from it.
 CELL_FILE = "cell.json"
@@ -613,14 +613,13 @@ def _sweep_command(args: argparse.Namespace) -> int:
             raise RlhpError(f"--only: no variant {', '.join(unknown)} in the spec ({names})")
         spec = replace(spec, variants=[v for v in spec.variants if v.name in wanted])
     if args.seeds:
-        seeds = [int(w) for w in args.seeds.split(",") if w.strip()]
-        unknown_seeds = sorted(set(seeds) - set(spec.seeds))
+        unknown_seeds = sorted(set(args.seeds) - set(spec.seeds))
         if unknown_seeds:
             raise RlhpError(
                 f"--seeds: no seed {', '.join(map(str, unknown_seeds))} in the spec "
                 f"({', '.join(map(str, spec.seeds))})"
             )
-        spec = replace(spec, seeds=[s for s in spec.seeds if s in seeds])
+        spec = replace(spec, seeds=[s for s in spec.seeds if s in args.seeds])
     cells = spec.cells(args.order)
     if args.dry_run:
         for cell in cells:
@@ -641,10 +640,11 @@ def _sweep_command(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
-def _seed_list(text: str) -> str:
-    if not all(w.strip().isdigit() for w in text.split(",")):
+def _seed_list(text: str) -> list[int]:
+    words = [w.strip() for w in text.split(",")]
+    if not all(w.isdigit() for w in words):
         raise argparse.ArgumentTypeError(f"expected seeds like 0,1,2, got {text!r}")
-    return text
+    return [int(w) for w in words]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -31,10 +31,6 @@ class EnsembleNetwork(nn.Module, ABC):
     def l2(self) -> torch.Tensor: ...
 
 
-# What the last layer's output goes through: nothing (the paper) or tanh (PEBBLE's r̂).
-OUTPUTS = REWARD_OUTPUTS
-
-
 class EnsembleMLP(EnsembleNetwork):
     """``k`` independent MLPs evaluated together; paper A.1: 2×64, leaky ReLU (α = 0.01).
 
@@ -51,8 +47,8 @@ class EnsembleMLP(EnsembleNetwork):
         output: str = "linear",
     ) -> None:
         super().__init__()
-        if output not in OUTPUTS:
-            raise ValueError(f"unknown output {output!r}; choose from {', '.join(OUTPUTS)}")
+        if output not in REWARD_OUTPUTS:  # nothing after the last layer (the paper) or tanh
+            raise ValueError(f"unknown output {output!r}; choose from {', '.join(REWARD_OUTPUTS)}")
         self.k = k
         self.slope = slope
         self.dropout = dropout
