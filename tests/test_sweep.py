@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from rlhp.archive import KEPT_FILES, archive
 from rlhp.cli import main
 from rlhp.errors import RlhpError
 from rlhp.report import make_report
@@ -191,6 +192,27 @@ def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) ->
     variants = {r["variant"]: r for r in report.rows}
     assert set(variants) == {"true", "full"}
     assert variants["true"]["normalised_score_mean"] == pytest.approx(1.0)
+
+    # Archived, the grid is a few small files that give the same report and, copied under a
+    # fresh --out, mark the cells done.
+    kept = tmp_path / "kept"
+    assert main(["archive", str(tmp_path), "--to", str(kept)]) == 0
+    assert "2 run(s) written" in capsys.readouterr().out
+    files = sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file())
+    cells = ["InvertedPendulum-v5/labels20-full-s0", "InvertedPendulum-v5/true-s0"]
+    assert files == [f"{c}/{n}" for c in cells for n in sorted(KEPT_FILES)]
+    assert sum(p.stat().st_size for p in kept.rglob("*") if p.is_file()) < 50_000
+    again = make_report([kept], tmp_path / "report-kept")
+    assert [r["normalised_score_mean"] for r in again.rows] == [
+        r["normalised_score_mean"] for r in report.rows
+    ]
+    assert archive([tmp_path], kept).unchanged and not archive([tmp_path], kept).copied
+    fresh = tmp_path / "fresh"
+    archive([kept], fresh)
+    assert main(["sweep", str(spec_file), "--out", str(fresh), "--no-progress"]) == 0
+    assert "0 finished, 2 skipped" in capsys.readouterr().out
+    with pytest.raises(RlhpError, match="no finished runs"):
+        archive([tmp_path / "report"], tmp_path / "none")
 
 
 def test_sweep_cli_dry_run_and_failure_exit_code(tmp_path: Path, capsys) -> None:

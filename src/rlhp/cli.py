@@ -16,6 +16,7 @@ _SUBCOMMAND_MODULES = (
     "rlhp.web.cli",
     "rlhp.sweep",
     "rlhp.report",
+    "rlhp.archive",
     "rlhp.video",
     "rlhp.inspection",
     "rlhp.store.backup",
