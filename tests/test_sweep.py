@@ -79,6 +79,33 @@ def test_seed_order_runs_every_cell_of_a_seed_before_the_next(tmp_path: Path, ca
     assert "--seeds: no seed 5 in the spec (0, 1, 2)" in capsys.readouterr().err
 
 
+def test_labels_option_cuts_the_learned_cells_to_those_budgets(tmp_path: Path, capsys) -> None:
+    data = {
+        "envs": {"Hopper-v5": 1000},
+        "labels": [100, 200],
+        "seeds": 1,
+        "variants": ["true", "full", {"name": "big", "args": {}, "labels": [700]}],
+    }
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(json.dumps(data))
+
+    def cells(*options: str) -> list[tuple[str, str]]:
+        assert main(["sweep", str(spec_file), "--out", str(tmp_path), *options, "--dry-run"]) == 0
+        lines = capsys.readouterr().out.splitlines()[:-1]
+        return [(line.split("--labels ")[1].split()[0], line.split("/")[-1].split()[0])
+                for line in lines]  # fmt: skip
+
+    assert len(cells()) == 4
+    assert cells("--labels", "200") == [("0", "true-s0"), ("200", "labels200-full-s0")]
+    assert cells("--labels", "700,100") == [
+        ("0", "true-s0"),
+        ("100", "labels100-full-s0"),
+        ("700", "labels700-big-s0"),
+    ]
+    assert main(["sweep", str(spec_file), "--labels", "350", "--dry-run"]) == 2
+    assert "--labels: no budget 350 in the spec (100, 200, 700)" in capsys.readouterr().err
+
+
 def test_variant_budgets_envs_and_env_placeholder() -> None:
     spec = parse_spec(
         {

@@ -27,7 +27,7 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -620,6 +620,8 @@ def _sweep_command(args: argparse.Namespace) -> int:
                 f"({', '.join(map(str, spec.seeds))})"
             )
         spec = replace(spec, seeds=[s for s in spec.seeds if s in args.seeds])
+    if args.labels:
+        spec = _with_budgets(spec, args.labels)
     cells = spec.cells(args.order)
     if args.dry_run:
         for cell in cells:
@@ -640,11 +642,43 @@ def _sweep_command(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
-def _seed_list(text: str) -> list[int]:
-    words = [w.strip() for w in text.split(",")]
-    if not all(w.isdigit() for w in words):
-        raise argparse.ArgumentTypeError(f"expected seeds like 0,1,2, got {text!r}")
-    return [int(w) for w in words]
+def _with_budgets(spec: SweepSpec, wanted: list[int]) -> SweepSpec:
+    """``spec`` with its learned-reward cells cut to the label budgets ``wanted`` (``--labels``);
+    the baselines, which use no labels, are kept."""
+    budgets = {c.labels for c in spec.cells() if c.labels is not None}
+    unknown = sorted(set(wanted) - budgets)
+    if unknown:
+        raise RlhpError(
+            f"--labels: no budget {', '.join(map(str, unknown))} in the spec "
+            f"({', '.join(map(str, sorted(budgets)))})"
+        )
+
+    def keep(values: Sequence[int]) -> list[int]:
+        return [b for b in values if b in wanted]
+
+    envs = {
+        env: {**entry, "labels": keep(entry["labels"])} if "labels" in entry else entry
+        for env, entry in spec.envs.items()
+    }
+    variants = [
+        replace(v, labels=tuple(keep(v.labels))) if v.labels else v
+        for v in spec.variants
+        # A variant with budgets of its own, none of them wanted, has no cell left.
+        if not v.labels or keep(v.labels)
+    ]
+    return replace(spec, labels=keep(spec.labels), envs=envs, variants=variants)
+
+
+def _int_words(what: str, example: str) -> Callable[[str], list[int]]:
+    """An argparse type for a comma-separated list of non-negative integers."""
+
+    def parse(text: str) -> list[int]:
+        words = [w.strip() for w in text.split(",")]
+        if not all(w.isdigit() for w in words):
+            raise argparse.ArgumentTypeError(f"expected {what} like {example}, got {text!r}")
+        return [int(w) for w in words]
+
+    return parse
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -678,10 +712,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--seeds",
-        type=_seed_list,
+        type=_int_words("seeds", "0,1,2"),
         default=None,
         metavar="SEEDS",
         help="run only these seeds' cells (comma-separated, from the spec's seeds)",
+    )
+    p.add_argument(
+        "--labels",
+        type=_int_words("budgets", "100,700"),
+        default=None,
+        metavar="BUDGETS",
+        help="run only the learned-reward cells at these label budgets (comma-separated, from "
+        "the spec's); the true-reward baselines are kept",
     )
     p.add_argument(
         "--order",
