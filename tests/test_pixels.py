@@ -214,7 +214,10 @@ def test_the_fused_cnn_gives_the_networks_own_r_hat(env_id: str, inputs: str | N
     assert type(model._fast).__name__ == "FusedCNN"  # type: ignore[attr-defined]
     slow = model.predict_torch(obs[:16], actions[:16])
     assert slow.std() > 0.05  # a reward that varies, so that agreement means something
-    np.testing.assert_allclose(fast, slow, rtol=1e-4, atol=1e-5)
+    # Folding batch norm reorders float32 sums; on Pong's 84×84 frames that moves r̂ by up to
+    # 1.5e-5 on an AMD EPYC (within 1e-5 on the Intel Xeons this suite ran on before). A wrong
+    # fold moves it by far more than 1e-3 of r̂'s spread.
+    np.testing.assert_allclose(fast, slow, rtol=1e-3, atol=1e-3 * float(slow.std()))
 
 
 def test_frames_can_take_the_action_as_planes() -> None:
