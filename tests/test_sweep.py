@@ -233,7 +233,8 @@ def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) ->
     assert [r["normalised_score_mean"] for r in again.rows] == [
         r["normalised_score_mean"] for r in report.rows
     ]
-    assert archive([tmp_path], kept).unchanged and not archive([tmp_path], kept).copied
+    second = archive([tmp_path], kept)
+    assert second.unchanged and not second.copied
     fresh = tmp_path / "fresh"
     archive([kept], fresh)
     assert main(["sweep", str(spec_file), "--out", str(fresh), "--no-progress"]) == 0

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rlhp.errors import RlhpError
+from rlhp.report import find_runs
 
 # What the report reads (summary, curve, sweep cell) and how the run was configured.
 KEPT_FILES = ("summary.json", "evaluations.csv", "cell.json", "config.json")
@@ -48,18 +49,15 @@ def archive(sources: Iterable[str | Path], dest: str | Path) -> ArchiveResult:
     found: dict[Path, Path] = {}
     unfinished: set[Path] = set()
     for source in map(Path, sources):
-        if not source.is_dir():
-            raise RlhpError(f"not a directory: {source}")
+        # The runs the report would read: the same test of "finished" for both.
+        runs, left = find_runs([source])
         root = source.resolve()
-        for summary in sorted(root.rglob("summary.json")):
-            run = summary.parent
+        for run in (r.path for r in runs):
             if run.is_relative_to(dest):
                 continue
             rel = Path(root.name) if run == root else run.relative_to(root)
             found.setdefault(run, dest / rel)
-        for curve in root.rglob("evaluations.csv"):
-            if not (curve.parent / "summary.json").exists() and not curve.is_relative_to(dest):
-                unfinished.add(curve.parent)
+        unfinished.update(p for p in left if not p.is_relative_to(dest))
     if not found:
         names = ", ".join(map(str, sources))
         raise RlhpError(f"no finished runs (summary.json) under {names}")

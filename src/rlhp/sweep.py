@@ -607,18 +607,10 @@ def _sweep_command(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("runs") / spec.name)
     if args.only:
         wanted = [w.strip() for w in args.only.split(",") if w.strip()]
-        unknown = sorted(set(wanted) - {v.name for v in spec.variants})
-        if unknown:
-            names = ", ".join(v.name for v in spec.variants)
-            raise RlhpError(f"--only: no variant {', '.join(unknown)} in the spec ({names})")
+        _check_in_spec("--only", "variant", wanted, [v.name for v in spec.variants])
         spec = replace(spec, variants=[v for v in spec.variants if v.name in wanted])
     if args.seeds:
-        unknown_seeds = sorted(set(args.seeds) - set(spec.seeds))
-        if unknown_seeds:
-            raise RlhpError(
-                f"--seeds: no seed {', '.join(map(str, unknown_seeds))} in the spec "
-                f"({', '.join(map(str, spec.seeds))})"
-            )
+        _check_in_spec("--seeds", "seed", args.seeds, spec.seeds)
         spec = replace(spec, seeds=[s for s in spec.seeds if s in args.seeds])
     if args.labels:
         spec = _with_budgets(spec, args.labels)
@@ -642,16 +634,21 @@ def _sweep_command(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
+def _check_in_spec(option: str, what: str, wanted: Sequence[Any], known: Sequence[Any]) -> None:
+    """A one-line error naming what ``option`` asked for that the spec does not have."""
+    unknown = sorted(set(wanted) - set(known))
+    if unknown:
+        raise RlhpError(
+            f"{option}: no {what} {', '.join(map(str, unknown))} in the spec "
+            f"({', '.join(map(str, known))})"
+        )
+
+
 def _with_budgets(spec: SweepSpec, wanted: list[int]) -> SweepSpec:
     """``spec`` with its learned-reward cells cut to the label budgets ``wanted`` (``--labels``);
     the baselines, which use no labels, are kept."""
     budgets = {c.labels for c in spec.cells() if c.labels is not None}
-    unknown = sorted(set(wanted) - budgets)
-    if unknown:
-        raise RlhpError(
-            f"--labels: no budget {', '.join(map(str, unknown))} in the spec "
-            f"({', '.join(map(str, sorted(budgets)))})"
-        )
+    _check_in_spec("--labels", "budget", wanted, sorted(budgets))
 
     def keep(values: Sequence[int]) -> list[int]:
         return [b for b in values if b in wanted]
