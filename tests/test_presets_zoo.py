@@ -182,3 +182,17 @@ def test_naming_the_algorithms_imports_no_learning_library():
             "print(sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib') if m in sys.modules))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_hopper_trains_with_trpo_unless_a_method_or_option_says_otherwise(tmp_path):
+    from rlhp.config import TrainConfig
+    from rlhp.training import plan_run
+
+    assert TrainConfig.for_env("Hopper-v5").algo == "trpo"  # the preset's choice
+    assert TrainConfig.for_env("HalfCheetah-v5").algo == "ppo"
+    assert TrainConfig.for_env("Hopper-v5", algo="ppo").algo == "ppo"  # the option wins
+    assert TrainConfig.for_env("Hopper-v5", method="pebble").algo == "sac"  # so does a method
+    # The run gets the zoo's TRPO values for Hopper, with its 2 envs.
+    cfg = TrainConfig.for_env("Hopper-v5", steps=1000, sync=True, run_dir=str(tmp_path / "r"))
+    preset = plan_run(cfg, resume=False).preset
+    assert preset.n_envs == 2 and preset.algo_kwargs["trpo"]["n_critic_updates"] == 20

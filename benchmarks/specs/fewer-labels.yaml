@@ -12,12 +12,14 @@ name: fewer-labels
 description: paper (PPO) vs PEBBLE (SAC) at 100-700 labels, HalfCheetah and Hopper, 3 seeds
 envs:
   HalfCheetah-v5: {steps: 150000}
-  Hopper-v5: {steps: 150000}
+  # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
+  # 2026-12-17 (hopper-trpo.yaml).
+  Hopper-v5: {steps: 150000, args: {algo: ppo}}
 labels: [100, 200, 350, 700]
 seeds: 3
 variants:
   - true
   - {name: true-sac, args: {reward: true, algo: sac}}
   - full
-  - method:pebble
+  - {name: method-pebble, args: {method: pebble, algo: sac}}  # sac over the env's ppo
 args: {sync: true, eval-every: 25000}

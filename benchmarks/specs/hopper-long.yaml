@@ -13,7 +13,9 @@
 name: hopper-long
 description: Hopper-v5 at 500k steps, the paper's method at 700 labels against the true reward
 envs:
-  Hopper-v5: {steps: 500000}
+  # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
+  # 2026-12-17 (hopper-trpo.yaml).
+  Hopper-v5: {steps: 500000, args: {algo: ppo}}
 labels: [700]
 seeds: 5
 variants:

@@ -8,7 +8,9 @@
 name: hopper-segments
 description: Hopper-v5, 150k steps, 700 labels, 60-step clips (the preset) against 30, 5 seeds
 envs:
-  Hopper-v5: {steps: 150000}
+  # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
+  # 2026-12-17 (hopper-trpo.yaml).
+  Hopper-v5: {steps: 150000, args: {algo: ppo}}
 labels: [700]
 seeds: 5
 variants:

@@ -13,7 +13,9 @@ description: 3 cheap MuJoCo tasks, 700 labels vs true reward, 3 seeds; ~1 h on 2
 envs:
   Swimmer-v5: {steps: 300000}
   HalfCheetah-v5: {steps: 250000}
-  Hopper-v5: {steps: 250000}
+  # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
+  # 2026-12-17 (hopper-trpo.yaml).
+  Hopper-v5: {steps: 250000, args: {algo: ppo}}
 labels: [700]
 seeds: 3
 variants: [true, full]

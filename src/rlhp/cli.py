@@ -98,7 +98,11 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--run-dir", default=None, help="run directory (default: runs/ENV-sSEED)")
-    p.add_argument("--algo", default=None, help="|".join(C.ALGOS) + " (default ppo)")
+    p.add_argument(
+        "--algo",
+        default=None,
+        help="|".join(C.ALGOS) + " (default: the task's own; ppo, trpo on Hopper, a2c on Atari)",
+    )
     p.add_argument(
         "--device", default=None, help="|".join(C.DEVICES) + " for the policy and r̂ (default auto)"
     )

@@ -242,6 +242,12 @@ PRESETS: dict[str, EnvPreset] = {
             },
             env_kwargs={"ctrl_cost_weight": 0.0, "terminate_when_unhealthy": False},
             instructions=_WALK,
+            # The paper's own algorithm (TRPO, §3.1.1) with the zoo's values. On this
+            # fixed-horizon Hopper PPO with the zoo's values (tuned with termination) learns to
+            # stand, or stands and lies down, on the true reward itself; TRPO hops. 150k steps,
+            # 5 seeds, 700 labels (docs/results.md, 2026-12-17): with TRPO every seed scores
+            # 0.79-1.01 of TRPO's true-reward mean (IQM 0.93); with PPO 0.27-1.23 of PPO's (0.50).
+            run_defaults={"algo": "trpo"},
         ),
         _mujoco(
             "Walker2d-v5",

@@ -1,0 +1,19 @@
+# Issue 13: labels to reach 0.9 of the true-reward baseline on the second laptop task (Hopper-v5),
+# with the paper's own algorithm. PPO with the zoo's values never reaches 0.9 on Hopper at 150k
+# steps (0.41 at 350 labels, 0.77 at 700: fewer-labels.yaml); TRPO does at 700 labels on seed 0
+# (1.42, hopper-trpo.yaml). Budgets 100 / 200 / 350 / 700, 3 seeds. The true-reward cells and
+# the 700-label cells are hopper-trpo.yaml's (same steps and args): give both specs the same
+# --out and they run once.
+#   rlhp sweep benchmarks/specs/hopper-trpo-budgets.yaml --out runs/hopper-trpo --workers 2 --order seed
+#   rlhp report runs/hopper-trpo --goal 0.9 --out docs/img/hopper-trpo-budgets
+# On the 2-core machine: ~3 min a true-reward cell, 6-13 min a learned one (fewer labels, less fitting).
+name: hopper-trpo-budgets
+description: Hopper-v5, 150k steps, the paper's method with TRPO at 100-700 labels against TRPO on the true reward, 3 seeds
+envs:
+  Hopper-v5: {steps: 150000}
+labels: [100, 200, 350, 700]
+seeds: 3
+variants:
+  - {name: true-trpo, args: {reward: true, algo: trpo}}
+  - {name: trpo, args: {algo: trpo}}
+args: {sync: true, eval-every: 25000}

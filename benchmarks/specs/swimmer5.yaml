@@ -1,0 +1,15 @@
+# Issue 13's robustness goal (no seed below 0.6 of the task's true-reward mean, IQM >= 0.9 at 5
+# seeds) on the laptop grid's third task. laptop.yaml's Swimmer cells (300k steps, 3 seeds) found
+# the fast gait on 2 of 3 seeds with 700 labels (0.67 +- 0.41); robustness5.yaml covered
+# HalfCheetah and Hopper only. Here Swimmer at 5 seeds with the paper's method (PPO, the preset).
+#   rlhp sweep benchmarks/specs/swimmer5.yaml --out runs/swimmer5 --workers 2 --order seed
+#   rlhp report runs/swimmer5 --goal 0.9 --out docs/img/swimmer5
+# On the 2-core machine: ~3-4 min a true-reward cell, ~4-5 min a learned one.
+name: swimmer5
+description: Swimmer-v5, 300k steps, the paper's method at 700 labels against the true reward, 5 seeds
+envs:
+  Swimmer-v5: {steps: 300000}
+labels: [700]
+seeds: 5
+variants: [true, full]
+args: {sync: true, eval-every: 25000}
