@@ -5,11 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import os
+import pickle
 import shutil
 import signal
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -175,6 +177,29 @@ def test_evaluate_reproduces_the_final_evaluation(pendulum, capsys):
     code, out, err = run_main(capsys, "evaluate", str(pendulum), "--episodes", "3")
     assert code == 0, err
     assert "mean" in out and len(out.strip().splitlines()) == 2 + 3 + 1
+
+
+def test_a_longer_run_is_the_same_run_up_to_the_shorter_runs_end(tmp_path):
+    # Hopper with PPO (VecNormalize's statistics included): a run of 1,024 steps and one of
+    # 2,048 that evaluates on another schedule hold the same policy at step 1,024. So runs of
+    # different lengths differ at equal steps only in their evaluations' episodes (the k-th
+    # evaluation's seeds), never in what was learned.
+    def run(name: str, steps: int, eval_every: int) -> Path:
+        cfg = TrainConfig.for_env(
+            "Hopper-v5", algo="ppo", reward="true", steps=steps, eval_every=eval_every,
+            checkpoint_every=1024, eval_episodes=1, final_eval_episodes=1, sync=True,
+            progress=False, run_dir=str(tmp_path / name),
+        )  # fmt: skip
+        train(cfg)
+        return tmp_path / name / "checkpoints" / "step-0000001024"
+
+    short, long = run("short", 1024, 512), run("long", 2048, 1024)
+    members = [zipfile.ZipFile(d / "policy.zip").read("policy.pth") for d in (short, long)]
+    assert members[0] == members[1]  # the weights, byte for byte
+    stats = [pickle.loads((d / "vecnormalize.pkl").read_bytes()).obs_rms for d in (short, long)]
+    assert stats[0].count == stats[1].count
+    np.testing.assert_array_equal(stats[0].mean, stats[1].mean)
+    np.testing.assert_array_equal(stats[0].var, stats[1].var)
 
 
 def test_evaluate_an_older_checkpoint(pendulum, capsys):
