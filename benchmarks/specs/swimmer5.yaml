@@ -6,10 +6,13 @@
 #   rlhp report runs/swimmer5 --goal 0.9 --out docs/img/swimmer5
 # On the 2-core machine: ~3-4 min a true-reward cell, ~4-5 min a learned one.
 name: swimmer5
-description: Swimmer-v5, 300k steps, the paper's method at 700 labels against the true reward, 5 seeds
+description: Swimmer-v5, 300k steps, the paper's method at 700 labels, with and without pre-training, against the true reward, 5 seeds
 envs:
   Swimmer-v5: {steps: 300000}
 labels: [700]
 seeds: 5
-variants: [true, full]
+variants:
+  - true
+  - full
+  - {name: pretrain, args: {pretrain-steps: 15000}}   # robustness5.yaml's best HalfCheetah variant
 args: {sync: true, eval-every: 25000}
