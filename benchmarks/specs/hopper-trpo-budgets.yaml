@@ -6,7 +6,8 @@
 # --out and they run once.
 #   rlhp sweep benchmarks/specs/hopper-trpo-budgets.yaml --out runs/hopper-trpo --workers 2 --order seed
 #   rlhp report runs/hopper-trpo --goal 0.9 --out docs/img/hopper-trpo-budgets
-# On the 2-core machine: ~3 min a true-reward cell, 6-13 min a learned one (fewer labels, less fitting).
+# Measured on the 2-core machine, two cells at a time beside a third job (2026-12-17): 6-9 min a
+# true-reward cell, 10-18 min a learned one at 100-350 labels.
 name: hopper-trpo-budgets
 description: Hopper-v5, 150k steps, the paper's method with TRPO at 100-700 labels against TRPO on the true reward, 3 seeds
 envs:

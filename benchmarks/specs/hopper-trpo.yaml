@@ -5,7 +5,8 @@
 # here the paper's method with TRPO, 700 labels, the 5 seeds of robustness5.yaml.
 #   rlhp sweep benchmarks/specs/hopper-trpo.yaml --out runs/hopper-trpo --workers 2 --order seed
 #   rlhp report runs/hopper-trpo --goal 0.9 --out docs/img/hopper-trpo
-# On the 2-core machine: ~3 min a true-reward cell (~1,000 steps/s), ~12 min a learned one.
+# Measured on the 2-core machine, two cells at a time beside a third job (2026-12-17): 6-9 min a
+# true-reward cell (363 steps/s), 9-20 min a learned one (186 steps/s).
 name: hopper-trpo
 description: Hopper-v5, 150k steps, the paper's method with TRPO at 700 labels against TRPO on the true reward, 5 seeds
 envs:

@@ -4,7 +4,8 @@
 # HalfCheetah and Hopper only. Here Swimmer at 5 seeds with the paper's method (PPO, the preset).
 #   rlhp sweep benchmarks/specs/swimmer5.yaml --out runs/swimmer5 --workers 2 --order seed
 #   rlhp report runs/swimmer5 --goal 0.9 --out docs/img/swimmer5
-# On the 2-core machine: ~3-4 min a true-reward cell, ~4-5 min a learned one.
+# Measured on the 2-core machine, one to three cells at a time (2026-12-17): 3-8 min a
+# true-reward cell, 7-14 min a learned one.
 name: swimmer5
 description: Swimmer-v5, 300k steps, the paper's method at 700 labels, with and without pre-training, against the true reward, 5 seeds
 envs:
