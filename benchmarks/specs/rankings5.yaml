@@ -1,0 +1,17 @@
+# Issue 13's robustness goal with rankings: does the variant that rescued Swimmer's lost seed
+# (swimmer-rescue.yaml: four clips ranked per query) also hold HalfCheetah's seeds? The task
+# and budget of robustness5.yaml (150k steps, 700 labels, 5 seeds), whose cells were not kept,
+# so the true-reward baseline runs again here (at today's code it does not give robustness5's
+# numbers, measured at 2026-12-14/15 commits: seed 0 4,560 against 4,528, seed 1 1,305 against 958).
+#   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --workers 2 --order seed
+#   rlhp report runs/rankings5 --goal 0.9 --out docs/img/rankings5
+name: rankings5
+description: HalfCheetah-v5, 150k steps, 700 rankings of 4 clips against the true reward, 5 seeds
+envs:
+  HalfCheetah-v5: {steps: 150000}
+labels: [700]
+seeds: 5
+variants:
+  - true
+  - {name: rank4, args: {clips-per-query: 4}}
+args: {sync: true, eval-every: 25000}
