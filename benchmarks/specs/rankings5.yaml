@@ -6,7 +6,7 @@
 #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --workers 2 --order seed
 #   rlhp report runs/rankings5 --goal 0.9 --out docs/img/rankings5
 name: rankings5
-description: HalfCheetah-v5, 150k steps, 700 rankings of 4 clips against the true reward, 5 seeds
+description: HalfCheetah-v5, 150k steps, 700 rankings of 4 clips, or 700 pairs with half on the random policy's clips, against the true reward, 5 seeds
 envs:
   HalfCheetah-v5: {steps: 150000}
 labels: [700]
@@ -14,4 +14,7 @@ seeds: 5
 variants:
   - true
   - {name: rank4, args: {clips-per-query: 4}}
+  # what rescued Swimmer at the paper's budget (swimmer-rescue.yaml): half the labels on the
+  # random policy's clips (default 25%)
+  - {name: init350, args: {initial-labels: 350}}
 args: {sync: true, eval-every: 25000}

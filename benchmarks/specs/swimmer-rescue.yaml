@@ -5,8 +5,12 @@
 # to ~100, the slow gait the run settles in. So these variants change what the early r̂ pays for,
 # screened on seed 2 first, then the best at the 5 seeds. Same --out as swimmer5.yaml, so its
 # true-reward cells are the baseline.
-#   rlhp sweep benchmarks/specs/swimmer-rescue.yaml --out runs/swimmer5 --workers 2 --seeds 2
-#   rlhp report runs/swimmer5 --goal 0.9 --out docs/img/swimmer5
+# Not a grid to run whole: the cells run (2026-12-17, docs/results.md) were
+#   rlhp sweep benchmarks/specs/swimmer-rescue.yaml --out runs/swimmer5 --workers 2 --seeds 2 --labels 700
+#   rlhp sweep benchmarks/specs/swimmer-rescue.yaml --out runs/swimmer5 --workers 2 --only rank4 --labels 350,700
+#   rlhp sweep benchmarks/specs/swimmer-rescue.yaml --out runs/swimmer5 --workers 2 --only init350 --labels 700
+#   rlhp sweep benchmarks/specs/swimmer-rescue.yaml --out runs/swimmer5 --only full --labels 1400 --seeds 2,4
+# (rounds1k was stopped at 25k steps). 7-12 min a learned cell, two to four jobs at a time.
 name: swimmer-rescue
 description: Swimmer-v5, 300k steps, 700 labels, variants of what the early reward model sees, against the true reward, 5 seeds
 envs:
