@@ -16,4 +16,7 @@ seeds: 5
 variants:
   - {name: true-trpo, args: {reward: true, algo: trpo}}
   - {name: trpo, args: {algo: trpo}}
+  # half the labels on the random policy's clips, which held every seed on HalfCheetah and
+  # Swimmer (rankings5.yaml, swimmer-rescue.yaml)
+  - {name: trpo-init350, args: {algo: trpo, initial-labels: 350}}
 args: {sync: true, eval-every: 25000}
