@@ -13,8 +13,9 @@ refits), or on one of its earlier versions (``--reward-version``), and prints it
 each evaluation. A run that reaches the better behaviour here points at the path; one that
 settles as the original did, at the shape.
 
-Evaluations use the run's own scheme: ``--eval-episodes`` episodes seeded
-``seed + 100,000 + 1,000 k`` at the k-th evaluation, the run's deterministic or sampled actions.
+Evaluations use the run's own scheme (``rlhp.evaluation.eval_seed``): ``--eval-episodes``
+episodes seeded ``seed + 100,000 + 1,000 k`` at evaluation k (0 for the first), the run's
+deterministic or sampled actions.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ def main() -> None:
 
     from rlhp.agents import make_agent
     from rlhp.api import LearnedReward, latest_reward_path, open_run
-    from rlhp.evaluation import evaluate
+    from rlhp.evaluation import eval_seed, evaluate
     from rlhp.training import run_preset
 
     _, cfg = open_run(args.run)
@@ -90,8 +91,7 @@ def main() -> None:
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next:
-                k = len(curve) + 1
-                returns = evaluate(preset, policy, episodes, seed + 100_000 + 1_000 * k)
+                returns = evaluate(preset, policy, episodes, eval_seed(seed, len(curve)))
                 row = {
                     "env_steps": self.num_timesteps,
                     "true_return_mean": float(np.mean(returns)),

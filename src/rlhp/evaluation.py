@@ -18,6 +18,12 @@ from rlhp.rundir import RunDir
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
+def eval_seed(run_seed: int, index: int) -> int:
+    """The episodes' seed of a run's evaluation number ``index`` (0 for the first): apart from
+    the training envs' seeds, and another for each evaluation."""
+    return run_seed + 100_000 + 1000 * index
+
+
 def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> np.ndarray:
     """True returns of ``n_episodes`` fixed-horizon episodes, run side by side.
 

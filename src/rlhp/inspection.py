@@ -44,6 +44,7 @@ def final_evaluation(run_dir: str | Path) -> tuple[int, int]:
     """
     from rlhp.api import find_checkpoint, open_run
     from rlhp.checkpoints import Checkpoints, RunState
+    from rlhp.evaluation import eval_seed
 
     rundir, cfg = open_run(run_dir)
     if not rundir.summary.exists():
@@ -52,7 +53,7 @@ def final_evaluation(run_dir: str | Path) -> tuple[int, int]:
     state = RunState.from_json((ckpt / Checkpoints.STATE).read_text())
     if state.evals < 1:
         raise RlhpError(f"{ckpt} records no evaluation")
-    return cfg.seed + 100_000 + 1000 * (state.evals - 1), cfg.final_eval_episodes
+    return eval_seed(cfg.seed, state.evals - 1), cfg.final_eval_episodes
 
 
 def evaluate_run(

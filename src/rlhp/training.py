@@ -37,7 +37,7 @@ from rlhp.consumers import PerStepReward, ReplayRelabel, RewardConsumer
 from rlhp.coordination import AsyncCoordinator, Coordinator, SyncCoordinator
 from rlhp.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
 from rlhp.errors import RlhpError, Terminated
-from rlhp.evaluation import EvalLog, evaluate, random_policy
+from rlhp.evaluation import EvalLog, eval_seed, evaluate, random_policy
 from rlhp.exploration import check_obs_size
 from rlhp.presets import EnvPreset, get_preset
 from rlhp.progress import Board, RunInfo
@@ -297,7 +297,7 @@ class Run:
     def evaluate(self, episodes: int) -> np.ndarray:
         """True returns of the policy (deterministic unless ``eval_deterministic`` is off) on
         fresh seeds; a row of the curve."""
-        seed = self.cfg.seed + 100_000 + 1000 * self.state.evals
+        seed = eval_seed(self.cfg.seed, self.state.evals)
         started = time.time()
         returns = evaluate(self.preset, self._act, episodes, seed)
         self.state.eval_seconds += time.time() - started
@@ -338,7 +338,7 @@ class Run:
             self.preset,
             random_policy(self.preset, cfg.seed),
             cfg.final_eval_episodes,
-            cfg.seed + 100_000,
+            eval_seed(cfg.seed, 0),
         )
         self.state.eval_seconds += time.time() - started
         self.state.env_steps = self.reward_env.env_steps
