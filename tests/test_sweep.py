@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -12,7 +14,7 @@ from rlhp.archive import KEPT_FILES, archive
 from rlhp.cli import main
 from rlhp.errors import RlhpError
 from rlhp.report import make_report
-from rlhp.sweep import Cell, load_spec, parse_spec, run_sweep
+from rlhp.sweep import Cell, load_spec, parse_spec, run_cell, run_sweep
 
 TINY_ARGS = {"sync": True, "eval-every": 1000}
 
@@ -201,6 +203,7 @@ def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) ->
         bad = by_env["NoSuchEnv-v0", variant]
         assert bad.status == "failed" and bad.returncode == 2
         assert "unknown environment" in bad.stderr_tail
+        assert not Path(bad.run_dir).exists()  # a run that never began leaves no directory
     assert not result.ok
     assert "cell failed: NoSuchEnv-v0" in capsys.readouterr().err
     status = json.loads((tmp_path / "sweep-status.json").read_text())
@@ -253,6 +256,23 @@ def test_sweep_cli_dry_run_and_failure_exit_code(tmp_path: Path, capsys) -> None
     assert not (out / "NoSuchEnv-v0").exists()
     assert main(["sweep", str(spec_file), "--out", str(out), "--no-progress"]) == 1
     assert main(["sweep", str(tmp_path / "missing.yaml")]) == 2
+
+
+def test_cell_file_is_written_before_the_run_starts(tmp_path: Path) -> None:
+    # A run that outlives its sweep (killed to free a core) must still be classed by its
+    # variant, so cell.json is there while the run is going, not only once it ends.
+    cell = Cell("InvertedPendulum-v5", "full", 20, 0, 3000, ("--sync", "--eval-every", "1000"))
+    run_dir = cell.run_dir(tmp_path)
+    with ThreadPoolExecutor(1) as pool:
+        future = pool.submit(run_cell, cell, str(tmp_path))
+        seen_running = 0
+        while not future.done():
+            if (run_dir / "config.json").exists() and not (run_dir / "summary.json").exists():
+                seen_running += 1
+                assert json.loads((run_dir / "cell.json").read_text())["variant"] == "full"
+            time.sleep(0.05)
+        assert future.result().status == "finished"
+    assert seen_running > 0
 
 
 def test_partly_run_cell_is_resumed(tmp_path: Path) -> None:

@@ -24,6 +24,7 @@ import argparse
 import functools
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -288,8 +289,9 @@ def run_cell(cell: Cell, out: str, python: str | None = None) -> CellOutcome:
     """Run one cell as an ``rlhp train`` subprocess, or skip it if it already finished.
 
     The process gets one torch/BLAS thread: a sweep runs one cell per core. Its stdout and stderr
-    go to ``OUT/logs/ENV/NAME.out|.err`` (kept outside the run directory, which ``rlhp train``
-    creates itself). This function is also the body of the Ray task, so it takes and returns
+    go to ``OUT/logs/ENV/NAME.out|.err`` (kept outside the run directory). The cell's
+    ``cell.json`` goes into the run directory before the run starts; a cell that fails before
+    its run began leaves no run directory. This function is also the body of the Ray task, so it takes and returns
     plain picklable data and does all of its work in the process it runs in.
     """
     run_dir = cell.run_dir(out)
@@ -305,6 +307,11 @@ def run_cell(cell: Cell, out: str, python: str | None = None) -> CellOutcome:
     )
     # Cells share the machine: one CPU kept free of workers would be the same CPU for all.
     env["RLHP_PIN_CPUS"] = "0"
+    # Written before the run starts, so a cell whose sweep is killed while its run goes on (or
+    # a cell that is still running) is still classed by `rlhp report` under its variant.
+    fresh_dir = not run_dir.exists()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _write_cell_file(cell, run_dir)
     start = time.perf_counter()
     with out_log.open("w") as fout, err_log.open("w") as ferr:
         proc = subprocess.run(
@@ -314,6 +321,8 @@ def run_cell(cell: Cell, out: str, python: str | None = None) -> CellOutcome:
     if proc.returncode == 0 and (run_dir / "summary.json").exists():
         _write_cell_file(cell, run_dir)
         return CellOutcome(cell, str(run_dir), "finished", 0, seconds, log=str(err_log))
+    if fresh_dir and [p.name for p in run_dir.iterdir()] == [CELL_FILE]:
+        shutil.rmtree(run_dir)  # the run never began: leave no directory behind
     tail = "\n".join(err_log.read_text(errors="replace").splitlines()[-STDERR_TAIL_LINES:])
     if proc.returncode == 0:
         tail = (tail + "\n" if tail else "") + "exited 0 but wrote no summary.json"
