@@ -97,6 +97,38 @@ def test_uniform_schedule_spreads_the_labels_evenly():
     assert [s.due(t) for t in (0, 2_500, 5_000, 10_000, 20_000)] == [10, 32, 55, 100, 100]
 
 
+def test_initial_labels_as_a_number_or_a_share_of_the_budget(tmp_path, capsys):
+    from rlhp.cli import build_parser, config_from_args, main
+    from rlhp.presets import PRESETS
+
+    def initial(env, *extra):
+        args = build_parser().parse_args(["train", "--env", env, *extra])
+        cfg = config_from_args(args)
+        cfg.validate()
+        return LabelSchedule.for_run(cfg, PRESETS[env]).initial
+
+    assert initial("Hopper-v5", "--labels", "200") == 50  # the paper's 25%
+    assert initial("Hopper-v5", "--labels", "200", "--initial-labels", "50%") == 100
+    assert initial("Hopper-v5", "--labels", "350", "--initial-labels", "50%") == 175
+    assert initial("Hopper-v5", "--labels", "350", "--initial-labels", "120") == 120
+    # A share replaces a task's own number of first labels (Atari's 500 of 5,500).
+    assert initial("ALE/Pong-v5") == 500
+    assert initial("ALE/Pong-v5", "--initial-labels", "10%") == 550
+    run_dir = tmp_path / "run"
+    for bad, message in (
+        ("150%", "must be 0% to 100% of --labels, got 150%"),
+        ("half%", "N or P%"),
+    ):
+        argv = ["train", "--env", "Hopper-v5", "--run-dir", str(run_dir), "--initial-labels", bad]
+        try:
+            code = main(argv)
+        except SystemExit as exit_:  # argparse's own refusal
+            code = exit_.code
+        assert code == 2
+        err = capsys.readouterr().err
+        assert message in err and not run_dir.exists()
+
+
 def test_pebble_method_brings_its_settings_and_options_still_win():
     cfg = TrainConfig.for_env("HalfCheetah-v5", method="pebble")
     assert (cfg.algo, cfg.relabel_replay, cfg.reset_critic, cfg.segment_steps) == (

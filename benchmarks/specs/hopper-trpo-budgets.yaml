@@ -17,4 +17,8 @@ seeds: 3
 variants:
   - {name: true-trpo, args: {reward: true, algo: trpo}}
   - {name: trpo, args: {algo: trpo}}
+  # Half of each budget on the random policy's clips (hopper-trpo.yaml's trpo-init350 at 700),
+  # which held every seed on HalfCheetah and Swimmer: does it lower the labels needed for 0.9?
+  #   rlhp sweep benchmarks/specs/hopper-trpo-budgets.yaml --out runs/hopper-trpo --only trpo-half --labels 200,350 --workers 2 --order seed
+  - {name: trpo-half, labels: [100, 200, 350], args: {algo: trpo, initial-labels: 50%}}
 args: {sync: true, eval-every: 25000}

@@ -38,6 +38,20 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
 
 
+def _count_or_share(text: str) -> int | float:
+    """A number of labels (``350``), or a share of ``--labels`` written as a percentage (``50%``,
+    returned as the fraction 0.5); ranges are checked with the rest of the config."""
+    if text.endswith("%"):
+        try:
+            return float(text[:-1]) / 100.0
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected N or P%, got {text!r}") from None
+    try:
+        return _integer(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected N or P%, got {text!r}") from None
+
+
 def _widths(text: str) -> tuple[int, ...]:
     """Layer widths written as comma-separated positive integers: ``128,128,128``."""
     try:
@@ -108,9 +122,11 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--initial-labels",
-        type=_integer,
+        type=_count_or_share,
         default=None,
-        help="labels from the random policy before RL (default: 25%% of --labels)",
+        metavar="N|P%",
+        help="labels from the random policy before RL, a number or a share of --labels "
+        "(default: 25%%)",
     )
     p.add_argument(
         "--end-penalty",
@@ -268,7 +284,10 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         run_dir=args.run_dir or f"runs/{args.env_id.replace('/', '-')}-s{args.seed}",
         algo=args.algo,
         device=args.device,
-        initial_labels=args.initial_labels,
+        initial_labels=args.initial_labels if isinstance(args.initial_labels, int) else None,
+        initial_label_fraction=(
+            args.initial_labels if isinstance(args.initial_labels, float) else None
+        ),
         label_window=args.label_window,
         end_penalty=args.end_penalty,
         teacher=args.teacher,

@@ -220,6 +220,11 @@ class TrainConfig:
             raise RlhpError(f"--video-every must be positive, got {self.video_every}")
         if self.initial_labels is not None and self.initial_labels < 0:
             raise RlhpError(f"--initial-labels must be non-negative, got {self.initial_labels}")
+        if not 0.0 <= self.initial_label_fraction <= 1.0:
+            raise RlhpError(
+                f"--initial-labels must be 0% to 100% of --labels, "
+                f"got {self.initial_label_fraction * 100:g}%"
+            )
         if self.label_window is not None and self.label_window < 1:
             raise RlhpError(f"--label-window must be positive, got {self.label_window}")
         if self.device not in DEVICES:
@@ -310,6 +315,8 @@ class TrainConfig:
         fit_values.update(method_values.pop("fit", {}))
         values.update(method_values)
         values.update({k: v for k, v in given.items() if v is not None})
+        if given.get("initial_label_fraction") is not None and given.get("initial_labels") is None:
+            values["initial_labels"] = None  # a share given replaces the task's number (Atari's)
         fit = values.pop("fit", None)
         if fit is None:
             fit = RewardFitConfig(**fit_values)
