@@ -11,7 +11,7 @@ envs:
   HalfCheetah-v5: {steps: 1000000}
   Hopper-v5: {steps: 1000000}
   Walker2d-v5: {steps: 1000000}
-  Swimmer-v5: {steps: 1000000}
+  Swimmer-v5: {steps: 1000000, args: {initial-labels: 25%}}   # the paper's (the preset has 50%)
   Ant-v5: {steps: 1000000}
   Reacher-v5: {steps: 300000}
   InvertedPendulum-v5: {steps: 100000, args: {eval-every: 10000}}

@@ -17,4 +17,8 @@ variants:
   # what rescued Swimmer at the paper's budget (swimmer-rescue.yaml): half the labels on the
   # random policy's clips (default 25%)
   - {name: init350, args: {initial-labels: 350}}
+  # The paper's method (the preset's 25%) at the code of the two above; robustness5.yaml's
+  # `full` ran at the 2026-12-15 code, whose true-reward runs these do not reproduce.
+  #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full --workers 2 --order seed
+  - full
 args: {sync: true, eval-every: 25000}

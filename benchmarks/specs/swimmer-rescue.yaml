@@ -14,7 +14,7 @@
 name: swimmer-rescue
 description: Swimmer-v5, 300k steps, 700 labels, variants of what the early reward model sees, against the true reward, 5 seeds
 envs:
-  Swimmer-v5: {steps: 300000}
+  Swimmer-v5: {steps: 300000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-18)
 labels: [350, 700, 1400]   # 350: rank4 only (its 1,400 clips = 700 pairs'); 1400: full only (2,800 clips = 700 rankings')
 seeds: 5
 variants:

@@ -10,7 +10,7 @@
 name: swimmer5
 description: Swimmer-v5, 300k steps, the paper's method at 700 labels, with and without pre-training, against the true reward, 5 seeds
 envs:
-  Swimmer-v5: {steps: 300000}
+  Swimmer-v5: {steps: 300000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-18)
 labels: [700]
 seeds: 5
 variants:

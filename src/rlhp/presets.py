@@ -282,6 +282,12 @@ PRESETS: dict[str, EnvPreset] = {
             env_kwargs={"ctrl_cost_weight": 0.0},
             n_envs=4,
             instructions="Look at the clips and select the one in which the swimmer moves forward (to the right) faster.",
+            # Half the labels on the random policy's clips, not the paper's quarter (A.1). With
+            # a quarter, one seed in five kept to the slow gait its first reward models paid
+            # for (lowest 0.28 of the true-reward mean); with half, every seed swam (0.78-1.03,
+            # IQM 0.96). 300k steps, 700 labels (docs/results.md, 2026-12-17). On Hopper the
+            # same change lost a seed, so it is Swimmer's own.
+            run_defaults={"initial_label_fraction": 0.5},
         ),
         _mujoco(
             "Ant-v5",
