@@ -19,6 +19,8 @@ variants:
   - {name: trpo, args: {algo: trpo}}
   # Half of each budget on the random policy's clips (hopper-trpo.yaml's trpo-init350 at 700),
   # which held every seed on HalfCheetah and Swimmer: does it lower the labels needed for 0.9?
-  #   rlhp sweep benchmarks/specs/hopper-trpo-budgets.yaml --out runs/hopper-trpo --only trpo-half --labels 200,350 --workers 2 --order seed
+  #   rlhp sweep benchmarks/specs/hopper-trpo-budgets.yaml --out runs/hopper-trpo --only trpo-half --workers 2 --order seed
+  # Measured 2026-12-18 (IQM, 3 seeds): 0.80 / 0.91 / 0.63 at 100 / 200 / 350 labels, against the
+  # default's 0.58 / 0.81 / 0.84: it lifts the small budgets and not the 350 one.
   - {name: trpo-half, labels: [100, 200, 350], args: {algo: trpo, initial-labels: 50%}}
 args: {sync: true, eval-every: 25000}
