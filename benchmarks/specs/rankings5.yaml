@@ -21,4 +21,8 @@ variants:
   # `full` ran at the 2026-12-15 code, whose true-reward runs these do not reproduce.
   #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full --workers 2 --order seed
   - full
+  # Half of each budget on the random policy's clips at the smaller budgets (hopper-trpo-budgets'
+  # trpo-half on HalfCheetah): would a 50% preset keep HalfCheetah's 0.9 at 200 labels?
+  #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only half --labels 200 --seeds 0,1,2 --workers 2
+  - {name: half, labels: [100, 200, 350], args: {initial-labels: 50%}}
 args: {sync: true, eval-every: 25000}

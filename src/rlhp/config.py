@@ -106,6 +106,14 @@ class RewardFitConfig:
             raise RlhpError(f"reward hidden layers must be positive widths, got {self.hidden}")
 
 
+def _at_least(option: str, value: int | None, least: int) -> None:
+    """A one-line error for ``--option`` below ``least`` (0: non-negative, 1: positive); None
+    is an option not given."""
+    if value is not None and value < least:
+        need = "positive" if least == 1 else "non-negative"
+        raise RlhpError(f"--{option} must be {need}, got {value}")
+
+
 @dataclass
 class TrainConfig:
     """Everything a run needs; ``rlhp train`` builds one of these from its options."""
@@ -181,8 +189,7 @@ class TrainConfig:
 
     def validate(self) -> None:
         """Raise :class:`RlhpError` with one line for the first bad value."""
-        if self.steps <= 0:
-            raise RlhpError(f"--steps must be positive, got {self.steps}")
+        _at_least("steps", self.steps, 1)
         if self.reward == "learned" and self.labels <= 0:
             raise RlhpError(f"--labels must be positive, got {self.labels}")
         if self.algo not in ALGOS:
@@ -208,25 +215,19 @@ class TrainConfig:
                 f"unknown --teacher {self.teacher!r}; choose from "
                 f"{', '.join(SYNTHETIC_TEACHERS)}, human, python:MODULE:FUNC, crowd:A,B,..."
             )
-        if self.n_envs is not None and self.n_envs < 1:
-            raise RlhpError(f"--n-envs must be positive, got {self.n_envs}")
-        if self.segment_steps is not None and self.segment_steps < 1:
-            raise RlhpError(f"--segment-steps must be positive, got {self.segment_steps}")
+        _at_least("n-envs", self.n_envs, 1)
+        _at_least("segment-steps", self.segment_steps, 1)
         if self.relabel_replay and self.algo != "sac":
             raise RlhpError(f"--relabel-replay needs an off-policy agent (sac), not {self.algo}")
-        if self.seed < 0:
-            raise RlhpError(f"--seed must be non-negative, got {self.seed}")
-        if self.video_every is not None and self.video_every <= 0:
-            raise RlhpError(f"--video-every must be positive, got {self.video_every}")
-        if self.initial_labels is not None and self.initial_labels < 0:
-            raise RlhpError(f"--initial-labels must be non-negative, got {self.initial_labels}")
+        _at_least("seed", self.seed, 0)
+        _at_least("video-every", self.video_every, 1)
+        _at_least("initial-labels", self.initial_labels, 0)
         if not 0.0 <= self.initial_label_fraction <= 1.0:
             raise RlhpError(
                 f"--initial-labels must be 0% to 100% of --labels, "
                 f"got {self.initial_label_fraction * 100:g}%"
             )
-        if self.label_window is not None and self.label_window < 1:
-            raise RlhpError(f"--label-window must be positive, got {self.label_window}")
+        _at_least("label-window", self.label_window, 1)
         if self.device not in DEVICES:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
         if not 2 <= self.clips_per_query <= 6:
@@ -240,8 +241,7 @@ class TrainConfig:
                 f"--clips-per-query {self.clips_per_query}: --teacher {self.teacher} judges "
                 f"pairs only; teachers that rank: human, {', '.join(RANKING_TEACHERS)}"
             )
-        if self.answers_per_query < 1:
-            raise RlhpError(f"--answers-per-query must be positive, got {self.answers_per_query}")
+        _at_least("answers-per-query", self.answers_per_query, 1)
         if crowd and self.answers_per_query > len(crowd):
             raise RlhpError(
                 f"--answers-per-query {self.answers_per_query}: the crowd has only "
@@ -258,10 +258,8 @@ class TrainConfig:
             and not Path(self.demos).is_file()
         ):
             raise RlhpError(f"--demos {self.demos}: no such file")
-        if self.bc_epochs < 0:
-            raise RlhpError(f"--bc-epochs must be non-negative, got {self.bc_epochs}")
-        if self.round_every is not None and self.round_every < 1:
-            raise RlhpError(f"--round-every must be positive, got {self.round_every}")
+        _at_least("bc-epochs", self.bc_epochs, 0)
+        _at_least("round-every", self.round_every, 1)
         if self.schedule not in SCHEDULES:
             raise RlhpError(
                 f"unknown --schedule {self.schedule!r}; choose from {', '.join(SCHEDULES)}"
@@ -270,8 +268,7 @@ class TrainConfig:
             raise RlhpError(f"unknown --method {self.method!r}; choose from {', '.join(METHODS)}")
         if self.reset_critic and not self.relabel_replay:
             raise RlhpError("--reset-critic needs --relabel-replay (an off-policy agent)")
-        if self.pretrain_steps < 0:
-            raise RlhpError(f"--pretrain-steps must be non-negative, got {self.pretrain_steps}")
+        _at_least("pretrain-steps", self.pretrain_steps, 0)
         if self.pretrain_steps and self.reward != "learned":
             raise RlhpError(
                 "--pretrain-steps: pre-training comes before the first labels; "
@@ -281,15 +278,9 @@ class TrainConfig:
             raise RlhpError(
                 f"--pretrain-steps {self.pretrain_steps} leaves nothing of --steps {self.steps}"
             )
-        if self.learning_starts is not None:
-            if self.learning_starts < 0:
-                raise RlhpError(
-                    f"--learning-starts must be non-negative, got {self.learning_starts}"
-                )
-            if self.algo != "sac":
-                raise RlhpError(
-                    f"--learning-starts is for off-policy agents (sac), not {self.algo}"
-                )
+        _at_least("learning-starts", self.learning_starts, 0)
+        if self.learning_starts is not None and self.algo != "sac":
+            raise RlhpError(f"--learning-starts is for off-policy agents (sac), not {self.algo}")
         self.fit.validate()
 
     def initial_fraction(self) -> float:
