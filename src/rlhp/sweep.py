@@ -291,8 +291,9 @@ def run_cell(cell: Cell, out: str, python: str | None = None) -> CellOutcome:
     The process gets one torch/BLAS thread: a sweep runs one cell per core. Its stdout and stderr
     go to ``OUT/logs/ENV/NAME.out|.err`` (kept outside the run directory). The cell's
     ``cell.json`` goes into the run directory before the run starts; a cell that fails before
-    its run began leaves no run directory. This function is also the body of the Ray task, so it takes and returns
-    plain picklable data and does all of its work in the process it runs in.
+    its run began leaves no run directory. This function is also the body of the Ray task, so
+    it takes and returns plain picklable data and does all of its work in the process it runs
+    in.
     """
     run_dir = cell.run_dir(out)
     if (run_dir / "summary.json").exists():
@@ -319,7 +320,6 @@ def run_cell(cell: Cell, out: str, python: str | None = None) -> CellOutcome:
         )
     seconds = time.perf_counter() - start
     if proc.returncode == 0 and (run_dir / "summary.json").exists():
-        _write_cell_file(cell, run_dir)
         return CellOutcome(cell, str(run_dir), "finished", 0, seconds, log=str(err_log))
     if fresh_dir and [p.name for p in run_dir.iterdir()] == [CELL_FILE]:
         shutil.rmtree(run_dir)  # the run never began: leave no directory behind
