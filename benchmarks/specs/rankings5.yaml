@@ -19,8 +19,10 @@ variants:
   - {name: init350, args: {initial-labels: 350}}
   # The paper's method (the preset's 25%) at the code of the two above; robustness5.yaml's
   # `full` ran at the 2026-12-15 code, whose true-reward runs these do not reproduce.
-  #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full --workers 2 --order seed
-  - full
+  #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full --labels 700 --workers 2 --order seed
+  # and at the smaller budgets beside `half`, 3 seeds (which share should HalfCheetah's preset take?):
+  #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full,half --labels 100,200,350 --seeds 0,1,2 --workers 2 --order seed
+  - {name: full, labels: [100, 200, 350, 700]}
   # Half of each budget on the random policy's clips at the smaller budgets (hopper-trpo-budgets'
   # trpo-half on HalfCheetah): would a 50% preset keep HalfCheetah's 0.9 at 200 labels?
   #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only half --labels 200 --seeds 0,1,2 --workers 2
