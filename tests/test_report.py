@@ -270,3 +270,38 @@ def test_each_algorithm_is_scored_against_its_own_true_reward_runs(tmp_path: Pat
     assert rows["true-sac"]["normalised_score_mean"] == pytest.approx(1.0)
     # No A2C baseline: the task's `true` one.
     assert rows["a2c"]["normalised_score_mean"] == pytest.approx(0.25)
+
+
+def test_rename_joins_two_variants_into_one_curve(tmp_path: Path, capsys) -> None:
+    """A sweep that named 700 labels `wide` and the smaller budgets `half` gives two lines with
+    one budget and three: no labels-to-goal row for `wide`, and `half` falls below 0.9 at its
+    largest budget (0.5, 0.95, 0.85 by hand). `--rename wide=half` makes one line of four
+    budgets, the fourth at 0.92, so 0.9 takes 700 labels."""
+    write_run(tmp_path, "t", [(0, 10.0), (100, 110.0)], reward="true", labels_budget=0)
+    for labels, s, variant in ((100, 0.5, "half"), (200, 0.95, "half"), (350, 0.85, "half"),
+                               (700, 0.92, "wide")):  # fmt: skip
+        run = write_run(tmp_path, f"{variant}-{labels}", [(0, 10.0), (100, 10.0 + 100 * s)],
+                        labels_budget=labels)  # fmt: skip
+        (run / "cell.json").write_text(json.dumps({"variant": variant}))
+
+    def to_goal(out: str) -> dict[str, dict[str, str]]:
+        with (tmp_path / out / "labels_to_goal.csv").open() as f:
+            return {r["variant"]: r for r in csv.DictReader(f)}
+
+    make_report([tmp_path], tmp_path / "apart", reps=200)
+    assert set(to_goal("apart")) == {"half"}
+    assert to_goal("apart")["half"]["labels_to_goal_iqm"] == ""
+    args = ["report", str(tmp_path), "--rename", "wide=half", "--bootstrap-reps", "200"]
+    assert main([*args, "--out", str(tmp_path / "joined")]) == 0
+    joined = to_goal("joined")
+    assert set(joined) == {"half"} and joined["half"]["labels_to_goal_iqm"] == "700"
+    assert "700: 0.92" in (tmp_path / "joined" / "scores.md").read_text()
+    # A name no run has is a one-line error, and no report is written.
+    capsys.readouterr()
+    assert main([*args[:2], "--rename", "wdie=half", "--out", str(tmp_path / "typo")]) == 2
+    err = capsys.readouterr().err
+    assert "--rename: no run has variant 'wdie'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "typo").exists()
+    with pytest.raises(SystemExit):
+        main([*args[:2], "--rename", "wide", "--out", str(tmp_path / "bad")])
+    assert "expected OLD=NEW" in capsys.readouterr().err

@@ -22,7 +22,7 @@ import json
 import math
 import textwrap
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -174,6 +174,30 @@ def find_runs(dirs: Iterable[str | Path]) -> tuple[list[Run], list[Path]]:
             if not (csv_path.parent / "summary.json").exists():
                 unfinished.add(csv_path.parent.resolve())
     return [runs[p] for p in sorted(runs)], sorted(unfinished)
+
+
+def rename_variants(runs: Sequence[Run], renames: Mapping[str, str]) -> None:
+    """Give the runs of each variant in ``renames`` the new name, in place.
+
+    Raises:
+        RlhpError: if a name to rename is no run's variant (a typo would otherwise pass).
+    """
+    known = {r.variant for r in runs}
+    missing = sorted(set(renames) - known)
+    if missing:
+        raise RlhpError(
+            f"--rename: no run has variant {missing[0]!r} (variants: {', '.join(sorted(known))})"
+        )
+    for run in runs:
+        run.variant = renames.get(run.variant, run.variant)
+
+
+def parse_rename(text: str) -> tuple[str, str]:
+    """``OLD=NEW`` from the command line, as ``(OLD, NEW)``."""
+    old, sep, new = text.partition("=")
+    if not sep or not old.strip() or not new.strip():
+        raise argparse.ArgumentTypeError(f"expected OLD=NEW (two variant names), got {text!r}")
+    return old.strip(), new.strip()
 
 
 def read_curve(path: Path) -> np.ndarray:
@@ -684,6 +708,7 @@ def make_report(
     title: str = "",
     reps: int = BOOTSTRAP_REPS,
     goal: float = GOAL,
+    renames: Mapping[str, str] | None = None,
 ) -> ReportResult:
     """Find the runs under ``dirs`` and write the figure and the score table into ``out``.
 
@@ -692,12 +717,17 @@ def make_report(
     learned-reward runs; where a variant ran at two or more label budgets, the labels it needs
     to reach ``goal`` (``labels_to_goal.csv`` and a section of ``scores.md``).
 
+    ``renames`` maps variant names to others, so that cells a sweep named apart are one line
+    (``{"trpo-init350": "trpo-half"}``: 350 of 700 labels on random clips is the curve's 700).
+
     Raises:
-        RlhpError: if a directory is missing or holds no finished run.
+        RlhpError: if a directory is missing or holds no finished run, or a name to rename
+            is no run's variant.
     """
     runs, unfinished = find_runs(dirs)
     if not runs:
         raise RlhpError(f"no finished runs (summary.json) under {', '.join(map(str, dirs))}")
+    rename_variants(runs, renames or {})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     groups = group_runs(runs)
@@ -795,7 +825,12 @@ def _report_command(args: argparse.Namespace) -> int:
     if not 0 < args.goal <= 2:
         raise RlhpError(f"--goal is a normalised score in (0, 2], got {args.goal}")
     result = make_report(
-        args.dirs, out, title=args.title or "", reps=args.bootstrap_reps, goal=args.goal
+        args.dirs,
+        out,
+        title=args.title or "",
+        reps=args.bootstrap_reps,
+        goal=args.goal,
+        renames=dict(args.rename),
     )
     print(result.table_md.read_text(), end="")
     print(
@@ -836,5 +871,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=GOAL,
         help=f"normalised score for the labels-to-goal table (default {GOAL:g})",
+    )
+    p.add_argument(
+        "--rename",
+        type=parse_rename,
+        action="append",
+        default=[],
+        metavar="OLD=NEW",
+        help="report variant OLD as NEW, e.g. to join two variants' budgets into one curve "
+        "(repeatable)",
     )
     p.set_defaults(func=_report_command)
