@@ -111,12 +111,14 @@ def test_initial_labels_as_a_number_or_a_share_of_the_budget(tmp_path, capsys):
     assert initial("Hopper-v5", "--labels", "200", "--initial-labels", "50%") == 100
     assert initial("Hopper-v5", "--labels", "350", "--initial-labels", "50%") == 175
     assert initial("Hopper-v5", "--labels", "350", "--initial-labels", "120") == 120
-    # Swimmer's preset puts half there; the paper's quarter stays one option away, and a
-    # method's own share (PEBBLE's 10%) comes over the task's.
+    # Swimmer's and HalfCheetah's presets put half there; the paper's quarter stays one option
+    # away, and a method's own share (PEBBLE's 10%) comes over the task's.
     assert initial("Swimmer-v5", "--labels", "700") == 350
     assert initial("Swimmer-v5", "--labels", "700", "--initial-labels", "25%") == 175
     assert initial("Swimmer-v5", "--labels", "700", "--method", "pebble") == 70
-    assert initial("HalfCheetah-v5", "--labels", "700") == 175
+    assert initial("HalfCheetah-v5", "--labels", "700") == 350
+    assert initial("HalfCheetah-v5", "--labels", "700", "--initial-labels", "25%") == 175
+    assert initial("HalfCheetah-v5", "--labels", "700", "--method", "pebble") == 70
     # A share replaces a task's own number of first labels (Atari's 500 of 5,500).
     assert initial("ALE/Pong-v5") == 500
     assert initial("ALE/Pong-v5", "--initial-labels", "10%") == 550

@@ -20,6 +20,6 @@ seeds: 3
 variants:
   - true
   - {name: true-sac, args: {reward: true, algo: sac}}
-  - full
+  - {name: full, args: {initial-labels: 25%}}   # the paper's, as when run (HalfCheetah's preset has 50% since 2026-12-20)
   - {name: method-pebble, args: {method: pebble, algo: sac}}  # sac over the env's ppo
 args: {sync: true, eval-every: 25000}

@@ -12,7 +12,7 @@ name: laptop
 description: 3 cheap MuJoCo tasks, 700 labels vs true reward, 3 seeds; ~1 h on 2 cores
 envs:
   Swimmer-v5: {steps: 300000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-18)
-  HalfCheetah-v5: {steps: 250000}
+  HalfCheetah-v5: {steps: 250000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-20)
   # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
   # 2026-12-17 (hopper-trpo.yaml).
   Hopper-v5: {steps: 250000, args: {algo: ppo}}

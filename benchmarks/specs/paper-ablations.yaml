@@ -4,7 +4,7 @@
 #   rlhp sweep benchmarks/specs/paper-ablations.yaml --out /shared/runs/paper --ray auto
 name: paper-ablations
 envs:
-  HalfCheetah-v5: {steps: 1000000}
+  HalfCheetah-v5: {steps: 1000000, args: {initial-labels: 25%}}   # the paper's (the preset has 50%)
   Hopper-v5: {steps: 1000000}
   Walker2d-v5: {steps: 1000000}
   Swimmer-v5: {steps: 1000000, args: {initial-labels: 25%}}   # the paper's (the preset has 50%)

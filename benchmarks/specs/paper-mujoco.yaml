@@ -8,7 +8,7 @@
 # are the same cells and are not run twice.
 name: paper-mujoco
 envs:
-  HalfCheetah-v5: {steps: 1000000}
+  HalfCheetah-v5: {steps: 1000000, args: {initial-labels: 25%}}   # the paper's (the preset has 50%)
   Hopper-v5: {steps: 1000000}
   Walker2d-v5: {steps: 1000000}
   Swimmer-v5: {steps: 1000000, args: {initial-labels: 25%}}   # the paper's (the preset has 50%)

@@ -17,7 +17,7 @@ labels: [200]
 seeds: 3
 variants:
   - {name: true-sac, args: {reward: true, algo: sac}}
-  - {name: sac-paper, args: {algo: sac}}
+  - {name: sac-paper, args: {algo: sac, initial-labels: 25%}}   # the paper's (the preset has 50% since 2026-12-20)
   - method:pebble
   - {name: pebble-linear, args: {method: pebble, reward-output: linear}}
   - {name: pebble-seg25, args: {method: pebble, segment-steps: 25}, labels: [100, 200, 350, 700]}

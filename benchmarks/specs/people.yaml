@@ -16,7 +16,7 @@
 name: people
 description: ranking 4 vs pairs, 3 labellers with one random, demos + labels; 150k steps, 3 seeds
 envs:
-  HalfCheetah-v5: {steps: 150000}
+  HalfCheetah-v5: {steps: 150000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-20)
   # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
   # 2026-12-17 (hopper-trpo.yaml).
   Hopper-v5: {steps: 150000, args: {algo: ppo}}

@@ -13,7 +13,7 @@ labels: [700]
 seeds: 5
 variants:
   - true
-  - {name: rank4, args: {clips-per-query: 4}}
+  - {name: rank4, args: {clips-per-query: 4, initial-labels: 25%}}   # as when run (the preset has 50% since 2026-12-20)
   # what rescued Swimmer at the paper's budget (swimmer-rescue.yaml): half the labels on the
   # random policy's clips (default 25%)
   - {name: init350, args: {initial-labels: 350}}
@@ -22,7 +22,7 @@ variants:
   #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full --labels 700 --workers 2 --order seed
   # and at the smaller budgets beside `half`, 3 seeds (which share should HalfCheetah's preset take?):
   #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only full,half --labels 100,200,350 --seeds 0,1,2 --workers 2 --order seed
-  - {name: full, labels: [100, 200, 350, 700]}
+  - {name: full, labels: [100, 200, 350, 700], args: {initial-labels: 25%}}   # the paper's (the preset has 50% since 2026-12-20)
   # Half of each budget on the random policy's clips at the smaller budgets (hopper-trpo-budgets'
   # trpo-half on HalfCheetah): would a 50% preset keep HalfCheetah's 0.9 at 200 labels?
   #   rlhp sweep benchmarks/specs/rankings5.yaml --out runs/rankings5 --only half --labels 200 --seeds 0,1,2 --workers 2

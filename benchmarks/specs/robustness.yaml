@@ -8,7 +8,7 @@
 name: robustness
 description: HalfCheetah-v5, 150k steps, 700 labels, with and without 15k steps of state-entropy pre-training
 envs:
-  HalfCheetah-v5: {steps: 150000}
+  HalfCheetah-v5: {steps: 150000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-20)
 labels: [700]
 seeds: 3
 variants:

@@ -9,7 +9,7 @@
 name: robustness5
 description: HalfCheetah-v5 and Hopper-v5, 150k steps, 700 labels with and without pre-training, 5 seeds
 envs:
-  HalfCheetah-v5: {steps: 150000}
+  HalfCheetah-v5: {steps: 150000, args: {initial-labels: 25%}}   # the paper's, as when run (the preset has 50% since 2026-12-20)
   # PPO, as when these cells were run and reported: Hopper's preset trains with TRPO since
   # 2026-12-17 (hopper-trpo.yaml).
   Hopper-v5: {steps: 150000, args: {algo: ppo}}

@@ -223,6 +223,11 @@ PRESETS: dict[str, EnvPreset] = {
             },
             env_kwargs={"ctrl_cost_weight": 0.0},
             instructions="Look at the clips and select the one in which the cheetah runs forward (to the right) faster.",
+            # Half the labels on the random policy's clips, as Swimmer's. 150k steps, 700
+            # labels, 5 seeds: lowest 0.67 of the true-reward mean with half, 0.37 with the
+            # paper's quarter (IQM 1.05 and 1.08); at 100-350 labels on 3 seeds the two are
+            # level or half is ahead (docs/results.md, 2026-12-20).
+            run_defaults={"initial_label_fraction": 0.5},
         ),
         _mujoco(
             "Hopper-v5",
@@ -285,8 +290,8 @@ PRESETS: dict[str, EnvPreset] = {
             # Half the labels on the random policy's clips, not the paper's quarter (A.1). With
             # a quarter, one seed in five kept to the slow gait its first reward models paid
             # for (lowest 0.28 of the true-reward mean); with half, every seed swam (0.78-1.03,
-            # IQM 0.96). 300k steps, 700 labels (docs/results.md, 2026-12-17). On Hopper the
-            # same change lost a seed, so it is Swimmer's own.
+            # IQM 0.96). 300k steps, 700 labels (docs/results.md, 2026-12-17). HalfCheetah's
+            # preset does the same; on Hopper (TRPO) the same change lost a seed.
             run_defaults={"initial_label_fraction": 0.5},
         ),
         _mujoco(
