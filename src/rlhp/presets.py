@@ -225,8 +225,8 @@ PRESETS: dict[str, EnvPreset] = {
             instructions="Look at the clips and select the one in which the cheetah runs forward (to the right) faster.",
             # Half the labels on the random policy's clips, as Swimmer's. 150k steps, 700
             # labels, 5 seeds: lowest 0.67 of the true-reward mean with half, 0.37 with the
-            # paper's quarter (IQM 1.05 and 1.08); at 100-350 labels on 3 seeds the two are
-            # level or half is ahead (docs/results.md, 2026-12-20).
+            # paper's quarter (IQM 1.05 and 1.08); on 3 seeds half is ahead at 100 labels and
+            # level at 200 and 350, and reaches 0.9 from 350 (docs/results.md, 2026-12-20).
             run_defaults={"initial_label_fraction": 0.5},
         ),
         _mujoco(
