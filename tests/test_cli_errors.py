@@ -159,3 +159,9 @@ def test_summary_has_the_contract_fields(finished_run):
     ]:
         assert key in summary
     assert summary["env_steps"] <= 2000 and summary["labels_used"] <= 20
+    # Where it ran, since a seed's run is the same only on one machine and software stack.
+    import torch
+
+    machine = summary["machine"]
+    assert machine["torch"] == torch.__version__ and machine["cpu"]
+    assert machine["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import platform
 from typing import Any
 
 import numpy as np
@@ -14,6 +15,27 @@ from rlhp.store import Store
 
 def _none_if_nan(x: float | None) -> float | None:
     return None if x is None or not np.isfinite(x) else float(x)
+
+
+def machine_info() -> dict[str, str]:
+    """Where the run ran: a ``--sync`` run is the same for a seed on one machine and software
+    stack, and another CPU's float kernels can give another run (docs/results.md)."""
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(
+                (ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu
+            )
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "torch": torch.__version__,
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "python": platform.python_version(),
+    }
 
 
 def build_summary(
@@ -58,6 +80,7 @@ def build_summary(
         "env_steps_per_second": round(state.env_steps / max(policy_seconds, 1e-9), 1),
         "reward_val_accuracy": None,
         "reward_true_correlation": None,
+        "machine": machine_info(),
     }
     if relabel_seconds:
         summary["relabels"] = len(relabel_seconds)
