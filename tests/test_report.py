@@ -305,3 +305,29 @@ def test_rename_joins_two_variants_into_one_curve(tmp_path: Path, capsys) -> Non
     with pytest.raises(SystemExit):
         main([*args[:2], "--rename", "wide", "--out", str(tmp_path / "bad")])
     assert "expected OLD=NEW" in capsys.readouterr().err
+
+
+def test_a_table_of_runs_from_several_machines_says_so(tmp_path: Path, capsys) -> None:
+    """Runs that recorded one machine give no Machines section; one run from another CPU adds
+    it, with each machine's run count per task, the runs that recorded none, and a note on
+    the command line."""
+    here = {"cpu": "AMD EPYC", "torch": "2.13.0+cpu", "torch_cpu_capability": "AVX512",
+            "python": "3.11.9"}  # fmt: skip
+    write_run(tmp_path, "t0", [(0, 10.0), (100, 110.0)], reward="true", machine=here)
+    write_run(tmp_path, "l0", [(0, 10.0), (100, 100.0)], machine=here)
+    write_run(tmp_path, "old", [(0, 10.0), (100, 90.0)], seed=1)
+    make_report([tmp_path], tmp_path / "one", reps=200)
+    assert "Machines" not in (tmp_path / "one" / "scores.md").read_text()
+
+    other = {**here, "cpu": "Intel Xeon", "torch_cpu_capability": "AVX2"}
+    write_run(tmp_path, "l1", [(0, 10.0), (100, 100.0)], seed=2, machine=other)
+    capsys.readouterr()
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "two"),
+                 "--bootstrap-reps", "200"]) == 0  # fmt: skip
+    assert "more than one machine" in capsys.readouterr().out
+    text = (tmp_path / "two" / "scores.md").read_text()
+    section = text.split("### Machines", 1)[1]
+    assert "2 machines" in section
+    assert "- AMD EPYC, torch 2.13.0+cpu (AVX512), Python 3.11.9: Task-v0 100: 2" in section
+    assert "- Intel Xeon, torch 2.13.0+cpu (AVX2), Python 3.11.9: Task-v0 100: 1" in section
+    assert "- not recorded: 1 run(s)" in section

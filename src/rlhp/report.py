@@ -700,6 +700,7 @@ class ReportResult:
     rows: list[dict[str, Any]]
     n_runs: int
     unfinished: list[Path]
+    mixed_machines: bool = False
 
 
 def make_report(
@@ -715,7 +716,8 @@ def make_report(
     Writes ``learning_curves.png|.svg``, ``scores.csv`` and ``scores.md`` (per task, and over
     all tasks: ``aggregate.csv``), and ``scores_vs_labels.png|.svg`` where there are
     learned-reward runs; where a variant ran at two or more label budgets, the labels it needs
-    to reach ``goal`` (``labels_to_goal.csv`` and a section of ``scores.md``).
+    to reach ``goal`` (``labels_to_goal.csv`` and a section of ``scores.md``); where the runs
+    recorded more than one machine, a section naming them.
 
     ``renames`` maps variant names to others, so that cells a sweep named apart are one line
     (``{"trpo-init350": "trpo-half"}``: 350 of 700 labels on random clips is the curve's 700).
@@ -754,8 +756,52 @@ def make_report(
             for row in to_goal:
                 budgets = " ".join(f"{b}:{_csv_value(x)}" for b, x in row["budgets"])
                 writer.writerow({**row, "budgets": budgets})
+    mixed = machines_markdown(runs)
+    if mixed:
+        text += "\n### Machines\n\n" + mixed
     table_md.write_text(text)
-    return ReportResult(figures, table_csv, table_md, rows, len(runs), unfinished)
+    return ReportResult(figures, table_csv, table_md, rows, len(runs), unfinished, bool(mixed))
+
+
+def machine_label(summary: Mapping[str, Any]) -> str | None:
+    """One line for where a run ran (its ``summary.json``'s ``machine``), or None if it does
+    not say (runs before 2026-12-20)."""
+    m = summary.get("machine")
+    if not isinstance(m, dict) or not m.get("cpu"):
+        return None
+    return (
+        f"{m['cpu']}, torch {m.get('torch', '?')} ({m.get('torch_cpu_capability', '?')}), "
+        f"Python {m.get('python', '?')}"
+    )
+
+
+def machines_markdown(runs: Sequence[Run]) -> str:
+    """A section naming the machines of the runs, empty unless they ran on more than one.
+
+    A ``--sync`` run is the same for a seed only on one CPU and software stack (another CPU's
+    float kernels can give another run), so a table whose runs ran on several is flagged, with
+    how many runs of each task ran where.
+    """
+    where: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    unknown = 0
+    for run in runs:
+        label = machine_label(run.summary)
+        if label is None:
+            unknown += 1
+        else:
+            where[label][f"{run.env} {run.steps:,}"] += 1
+    if len(where) < 2:
+        return ""
+    lines = [
+        f"These runs ran on {len(where)} machines or software stacks; a seed's `--sync` run "
+        "is the same only on one, so compare scores across them with care.\n"
+    ]
+    for label, tasks in sorted(where.items()):
+        counts = ", ".join(f"{task}: {n}" for task, n in sorted(tasks.items()))
+        lines.append(f"- {label}: {counts}")
+    if unknown:
+        lines.append(f"- not recorded: {unknown} run(s)")
+    return "\n".join(lines) + "\n"
 
 
 def _mean_curve(curves: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -837,6 +883,8 @@ def _report_command(args: argparse.Namespace) -> int:
         f"{result.n_runs} runs; wrote {', '.join(str(p) for p in result.figures)}, "
         f"{result.table_csv}, {result.table_md}"
     )
+    if result.mixed_machines:
+        print("note: the runs ran on more than one machine or software stack (see Machines)")
     if result.unfinished:
         print(f"left out {len(result.unfinished)} unfinished run(s) (no summary.json)")
     return 0
