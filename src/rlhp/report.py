@@ -756,7 +756,7 @@ def make_report(
             for row in to_goal:
                 budgets = " ".join(f"{b}:{_csv_value(x)}" for b, x in row["budgets"])
                 writer.writerow({**row, "budgets": budgets})
-    mixed = machines_markdown(runs)
+    mixed = machines_markdown(groups)
     if mixed:
         text += "\n### Machines\n\n" + mixed
     table_md.write_text(text)
@@ -775,8 +775,8 @@ def machine_label(summary: Mapping[str, Any]) -> str | None:
     )
 
 
-def machines_markdown(runs: Sequence[Run]) -> str:
-    """A section naming the machines of the runs, empty unless they ran on more than one.
+def machines_markdown(groups: Sequence[Group]) -> str:
+    """A section naming the machines of the groups' runs, empty unless they ran on more than one.
 
     A ``--sync`` run is the same for a seed only on one CPU and software stack (another CPU's
     float kernels can give another run), so a table whose runs ran on several is flagged, with
@@ -784,12 +784,14 @@ def machines_markdown(runs: Sequence[Run]) -> str:
     """
     where: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     unknown = 0
-    for run in runs:
-        label = machine_label(run.summary)
-        if label is None:
-            unknown += 1
-        else:
-            where[label][f"{run.env} {run.steps:,}"] += 1
+    for g in groups:
+        env, steps = g.task
+        for run in g.runs:
+            label = machine_label(run.summary)
+            if label is None:
+                unknown += 1
+            else:
+                where[label][f"{env} {steps:,}"] += 1
     if len(where) < 2:
         return ""
     lines = [
