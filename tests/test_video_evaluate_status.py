@@ -322,6 +322,35 @@ def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
         proc.wait(30)
 
 
+def test_status_follows_a_sync_runs_steps_before_its_first_labels(tmp_path, capsys):
+    # Pre-training comes before the first round: the steps must show without one (and before
+    # the first evaluation or checkpoint, which also tell how far a run has come).
+    run_dir = tmp_path / "pretraining"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "200000",
+         "--labels", "50", "--pretrain-steps", "100000", "--sync", "--eval-every", "100000",
+         "--checkpoint-every", "100000", "--run-dir", str(run_dir), "--no-progress"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline, status = time.time() + 240, None
+        while time.time() < deadline:
+            assert proc.poll() is None, "the run ended early"
+            if (run_dir / "rlhp.sqlite").exists():
+                code, out, err = run_main(capsys, "status", str(run_dir), "--json")
+                if code == 0:
+                    status = json.loads(out)
+                    if status["env_steps"] > 0:
+                        break
+            time.sleep(0.5)
+        assert status is not None and status["env_steps"] > 0, "no steps shown within 240 s"
+        assert status["labels_given"] == 0 and status["mode"] == "sync"
+        assert status["evaluations"] == [] and status["checkpoints"] == []
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(30)
+
+
 # -- Python API ---------------------------------------------------------------------------------
 
 

@@ -37,7 +37,7 @@ from rlhp.teachers import Crowd, Teacher
 from rlhp.workers import Workers
 
 # In the asynchronous mode the policy hands over its segments, reports its step count and
-# checks on the workers every this many env steps.
+# checks on the workers every this many env steps (in the synchronous mode: reports its steps).
 SYNC_EVERY = 500
 # After the last step, how long to wait for a synthetic teacher's last labels and their fit.
 FINAL_WAIT_SECONDS = 120.0
@@ -153,6 +153,12 @@ class SyncCoordinator(Coordinator):
     def before_rollout(self, env_steps: int) -> None:
         if env_steps >= self.state.next_round:
             self.round(env_steps)
+
+    def on_step(self, env_steps: int) -> None:
+        # Between rounds too (up to 10k steps apart; pre-training has none), so that
+        # `rlhp status` follows the steps as it does for an asynchronous run.
+        if env_steps % SYNC_EVERY < self.preset.n_envs:
+            self.board.report_steps(env_steps)
 
     def finish(self, env_steps: int) -> None:
         self.round(env_steps, final=True)
