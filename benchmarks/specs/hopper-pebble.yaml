@@ -9,7 +9,7 @@ name: hopper-pebble
 description: Hopper-v5, 100k steps, the PEBBLE variant (SAC, 25-step clips) at 200-700 labels against SAC on the true reward, 3 seeds
 envs:
   Hopper-v5: {steps: 100000}
-labels: [200, 350, 700]   # 200 at 3 seeds; 350 and 700 begun (results.md says which ran)
+labels: [200, 350, 700]   # all three at 3 seeds (2026-12-21)
 seeds: 3
 variants:
   - {name: true-sac, args: {reward: true, algo: sac}}
