@@ -216,6 +216,23 @@ def test_pretraining_feeds_the_first_queries(tmp_path):
     assert np.mean(np.array(starts_pre) >= random_steps) > 0.5
 
 
+def test_the_return_scale_learnt_in_pretraining_is_not_kept_for_r_hat(tmp_path):
+    """VecNormalize's return statistics after pre-training are r̂'s alone: they have counted
+    only the steps after it."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg = TrainConfig(env_id="InvertedPendulum-v5", steps=6_000, labels=20, sync=True,
+                      progress=False, tensorboard=False, eval_every=100_000,
+                      final_eval_episodes=1, pretrain_steps=4_000, run_dir=str(tmp_path / "r"))  # fmt: skip
+    cfg.fit.pretrain_epochs = 5
+    run = Run(plan_run(cfg))
+    run.execute()
+    assert isinstance(run.train_env, VecNormalize) and run.train_env.norm_reward
+    # About 2,000 steps of RL after the 4,000 of pre-training (each ends on a whole rollout).
+    counted = run.train_env.ret_rms.count
+    assert 1_000 < counted < run.state.env_steps - 3_000
+
+
 def test_a_pebble_sac_run_ends_with_every_stored_transition_on_the_final_reward(tmp_path):
     cfg = TrainConfig.for_env(
         "Pendulum-v1", method="pebble", steps=3_000, labels=20, pretrain_steps=1_000,

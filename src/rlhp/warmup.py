@@ -60,8 +60,23 @@ def pretrain(run: Run) -> None:
             )
     finally:
         run.reward_env.set_reward_fn(run.model.predict)
+        forget_return_scale(run.train_env)
     run.state.env_steps = run.reward_env.env_steps
     run.state.pretrain_done = True
+
+
+def forget_return_scale(env: Any) -> None:
+    """Under ``VecNormalize`` the agent's rewards are divided by the running std of its
+    discounted return, and that running estimate weighs every step it has seen alike. Learnt on
+    the state-entropy reward (positive, about 1 a step), it would keep r̂ (std 0.05 a step)
+    scaled down for the rest of the run, and the policy would hardly learn from it (on Hopper
+    with TRPO its action std grew instead of shrinking). r̂'s scale is learnt afresh."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if isinstance(env, VecNormalize):
+        env.ret_rms = RunningMeanStd(shape=())
+        env.returns = np.zeros(env.num_envs)
 
 
 def clone_demonstrations(run: Run) -> float:
