@@ -36,8 +36,9 @@ from rlhp.store import Store
 from rlhp.teachers import Crowd, Teacher
 from rlhp.workers import Workers
 
-# In the asynchronous mode the policy hands over its segments, reports its step count and
-# checks on the workers every this many env steps (in the synchronous mode: reports its steps).
+# Every this many env steps the policy reports its step count (for `rlhp status`, also between
+# the synchronous mode's rounds); in the asynchronous mode it also hands over its segments and
+# checks on the workers.
 SYNC_EVERY = 500
 # After the last step, how long to wait for a synthetic teacher's last labels and their fit.
 FINAL_WAIT_SECONDS = 120.0
@@ -107,7 +108,13 @@ class Coordinator:
 
     def before_rollout(self, env_steps: int) -> None: ...
 
-    def on_step(self, env_steps: int) -> None: ...
+    def on_step(self, env_steps: int) -> None:
+        if env_steps % SYNC_EVERY < self.preset.n_envs:
+            self.handover(env_steps)
+
+    def handover(self, env_steps: int) -> None:
+        """Report the step count (the asynchronous mode publishes its segments here too)."""
+        self.board.report_steps(env_steps)
 
     def finish(self, env_steps: int) -> None: ...
 
@@ -153,12 +160,6 @@ class SyncCoordinator(Coordinator):
     def before_rollout(self, env_steps: int) -> None:
         if env_steps >= self.state.next_round:
             self.round(env_steps)
-
-    def on_step(self, env_steps: int) -> None:
-        # Between rounds too (up to 10k steps apart; pre-training has none), so that
-        # `rlhp status` follows the steps as it does for an asynchronous run.
-        if env_steps % SYNC_EVERY < self.preset.n_envs:
-            self.board.report_steps(env_steps)
 
     def finish(self, env_steps: int) -> None:
         self.round(env_steps, final=True)
@@ -259,10 +260,6 @@ class AsyncCoordinator(Coordinator):
     def before_rollout(self, env_steps: int) -> None:
         if self.follower.refresh():
             self.on_new_version()
-
-    def on_step(self, env_steps: int) -> None:
-        if env_steps % SYNC_EVERY < self.preset.n_envs:
-            self.handover(env_steps)
 
     def handover(self, env_steps: int) -> None:
         """Publish segments and progress (new reward versions are taken in before_rollout)."""
