@@ -496,8 +496,10 @@ def test_the_true_reward_baseline_sees_each_game_as_an_episode() -> None:
 
     from rlhp.reward_wrapper import LearnedRewardVecEnv
 
-    def run(reward_fn):
-        venv = LearnedRewardVecEnv(DummyVecEnv([PRESETS[MINATAR].make_env]), reward_fn, 25)
+    def run(reward_fn, show_game_ends=False):
+        venv = LearnedRewardVecEnv(
+            DummyVecEnv([PRESETS[MINATAR].make_env]), reward_fn, 25, show_game_ends=show_game_ends
+        )
         venv.seed(0)
         venv.reset()
         seen = []
@@ -515,8 +517,37 @@ def test_the_true_reward_baseline_sees_each_game_as_an_episode() -> None:
         assert reward == info["true_reward"] and info["TimeLimit.truncated"] is False
         assert info["terminal_observation"].shape == obs.shape
         assert not np.array_equal(info["terminal_observation"], obs), "the next game's start"
-    learned = run(lambda obs, act: np.zeros(len(obs), dtype=np.float32))
+
+    def r_hat(obs, act):
+        return np.full(len(obs), 0.25, dtype=np.float32)
+
+    learned = run(r_hat)
     assert not any(done for _, _, done, _ in learned), "r̂'s agent plays on, endlessly"
+    # --show-game-ends: r̂'s agent gets the baseline's episodes, and r̂ on every step of them.
+    shown = run(r_hat, show_game_ends=True)
+    assert [done for _, _, done, _ in shown] == [done for _, _, done, _ in baseline]
+    assert all(reward == 0.25 for _, reward, _, _ in shown)
+    for (_, _, _, info), (_, _, _, seen) in zip(shown, baseline, strict=True):
+        if info.get("game_over"):
+            assert np.array_equal(info["terminal_observation"], seen["terminal_observation"])
+            assert info["TimeLimit.truncated"] is False
+
+
+def test_show_game_ends_is_an_option_of_endless_learned_runs(tmp_path, capsys) -> None:
+    from rlhp.cli import main
+
+    cases = [
+        (["--env", "Pendulum-v1"], "Pendulum-v1 has no endless play"),
+        (["--env", MINATAR, "--reward", "true"], "a --reward true run always sees"),
+    ]
+    for args, message in cases:
+        run_dir = tmp_path / "run"
+        assert main(["train", *args, "--show-game-ends", "--run-dir", str(run_dir)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and len(err.splitlines()) == 1
+        assert not run_dir.exists()
+    cfg = TrainConfig.for_env(MINATAR, show_game_ends=True)
+    assert plan_run(cfg).cfg.show_game_ends and not TrainConfig.for_env(MINATAR).show_game_ends
 
 
 def test_end_penalty_is_an_option_of_the_games_only(tmp_path, capsys) -> None:

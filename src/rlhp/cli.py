@@ -135,6 +135,12 @@ def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
         help="Atari, MinAtar: a lost game's cost to synthetic teachers (default: -10, Pong 0)",
     )
     p.add_argument(
+        "--show-game-ends",
+        action="store_true",
+        help="Atari, MinAtar: r̂'s agent sees each game's end as an episode's, as the baseline "
+        "does (default: endless play, the paper's A.2)",
+    )
+    p.add_argument(
         "--pretrain-epochs",
         type=_integer,
         default=None,
@@ -290,6 +296,7 @@ def config_from_args(args: argparse.Namespace) -> C.TrainConfig:
         ),
         label_window=args.label_window,
         end_penalty=args.end_penalty,
+        show_game_ends=args.show_game_ends or None,
         teacher=args.teacher,
         selection=args.selection,
         reward=args.reward,

@@ -143,6 +143,11 @@ class TrainConfig:
     # Atari and MinAtar: what a lost game costs in what synthetic teachers judge (the paper
     # gives no size; the presets use -10, and 0 in Pong); None keeps the preset's.
     end_penalty: float | None = None
+    # Atari, MinAtar: a learned-reward agent sees a game's end as its episode's end, as the
+    # true-reward baseline does. Off keeps the paper's endless play (A.2: "we removed ... episode
+    # end signals"), whose end reaches the agent only through r̂; on, the end itself tells the
+    # agent something about the reward (losing stops its returns), which the labels did not.
+    show_game_ends: bool = False
     label_rate_c: float | None = None
     # Segments per query: 2 (the paper's pairs) up to 6, which the teacher ranks.
     clips_per_query: int = 2
@@ -277,6 +282,11 @@ class TrainConfig:
         if self.pretrain_steps and self.pretrain_steps >= self.steps:
             raise RlhpError(
                 f"--pretrain-steps {self.pretrain_steps} leaves nothing of --steps {self.steps}"
+            )
+        if self.show_game_ends and self.reward != "learned":
+            raise RlhpError(
+                "--show-game-ends is for learned-reward runs; a --reward true run always sees "
+                "each game's end"
             )
         _at_least("learning-starts", self.learning_starts, 0)
         if self.learning_starts is not None and self.algo != "sac":

@@ -36,6 +36,9 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             game pays as well as the old one) and learned little. It can be swapped at any time with
             :meth:`set_reward_fn` (a new reward-model version).
         segment_steps: segment length; ``on_segments`` receives each batch of finished segments.
+        show_game_ends: r̂'s agent, too, sees each game of endless play as an episode (as the
+            baseline does; ``--show-game-ends``). Segments and what teachers judge are the
+            same either way: clips still run on across a game's end, which costs the penalty.
 
     A non-finite r̂ (NaN or ±inf, say from an observation the reward model never saw the like
     of) never reaches the agent: it gets 0 for that step instead, counted in
@@ -55,8 +58,10 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         reward_fn: RewardFn | None,
         segment_steps: int,
         on_segments: Callable[[list[Segment]], None] | None = None,
+        show_game_ends: bool = False,
     ) -> None:
         super().__init__(venv)
+        self.show_game_ends = show_game_ends
         self.reward_fn = reward_fn
         self.on_segments = on_segments
         self.cutter = SegmentCutter(venv.num_envs, segment_steps)
@@ -113,12 +118,12 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             done = self.cutter.add(self._obs, self._actions, true, dones, self.env_steps, states)
             if done:
                 self.on_segments(done)
-        if self.reward_fn is None:
+        if self.reward_fn is None or self.show_game_ends:
             dones = self._game_ends(dones, infos)
-        elif self.per_rollout:
+        if self.per_rollout and self.reward_fn is not None:
             self._pending.append((self._obs, self._actions))
             rewards = np.zeros(self.num_envs, dtype=np.float32)
-        else:
+        elif self.reward_fn is not None:
             # One batched forward pass for the whole VecEnv step.
             rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
             assert rewards.shape == (self.num_envs,), f"r̂ has shape {rewards.shape}"

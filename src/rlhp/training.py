@@ -64,6 +64,12 @@ class Plan:
     teacher: Teacher | Crowd | None
 
 
+def _plays_endlessly(preset: EnvPreset) -> bool:
+    # The pixel presets' wrappers (rlhp.pixels) hide a game's end and penalise it for teachers.
+    wrap = preset.wrap
+    return isinstance(wrap, functools.partial) and "end_penalty" in wrap.keywords
+
+
 def run_preset(cfg: TrainConfig) -> EnvPreset:
     """The env preset of a run: the task's, with the run's own choices put over it."""
     preset = get_preset(cfg.env_id)
@@ -79,10 +85,13 @@ def run_preset(cfg: TrainConfig) -> EnvPreset:
         algos = dict(preset.algo_kwargs)
         algos[cfg.algo] = {**algos.get(cfg.algo, {}), "learning_starts": cfg.learning_starts}
         overrides["algo_kwargs"] = algos
+    if cfg.show_game_ends and not _plays_endlessly(preset):
+        raise RlhpError(f"--show-game-ends: {cfg.env_id} has no endless play whose ends to show")
     if cfg.end_penalty is not None:
         wrap = preset.wrap
-        if not isinstance(wrap, functools.partial) or "end_penalty" not in wrap.keywords:
+        if not _plays_endlessly(preset):
             raise RlhpError(f"--end-penalty: {cfg.env_id} has no game end to penalise")
+        assert isinstance(wrap, functools.partial)
         keywords = {**wrap.keywords, "end_penalty": float(cfg.end_penalty)}
         overrides["wrap"] = functools.partial(wrap.func, *wrap.args, **keywords)
     return preset.with_overrides(**overrides) if overrides else preset
@@ -216,6 +225,7 @@ class Run:
             self.model.predict if self.model is not None else None,
             preset.segment_steps,
             self.coordinator.add_segments if self.coordinator is not None else None,
+            show_game_ends=cfg.show_game_ends,
         )
         self.train_env: VecEnv = self.reward_env
         self.agent: BaseAlgorithm
