@@ -1,14 +1,19 @@
-"""How much of a game's score does staying alive buy? An agent paid only for living, no labels.
+"""Learned-reward runs on games, without the learned reward: what the setting itself allows.
 
-    python benchmarks/survival_control.py --env MinAtar/SpaceInvaders-v1 --steps 500000 --seed 0
+    python benchmarks/reward_controls.py --env MinAtar/SpaceInvaders-v1 --pay living --seed 0
+    python benchmarks/reward_controls.py --env MinAtar/SpaceInvaders-v1 --pay label --seed 0
 
-The control for ``--show-game-ends``. With it, a learned-reward agent sees each game's end as
-its episode's end, as the true-reward baseline does; but a game's end is itself information
-about the reward (losing stops every later reward), which the labels did not give. This trains
-the preset's agent with the same episodes on a reward of ``--reward-per-step`` for every step
-and nothing else (no labels, no r̂), so what it scores is what the game's end alone teaches.
-Where staying alive needs the score (SpaceInvaders' aliens end the game when they land), that
-can be a lot; where it does not (Breakout's ball can be kept in play without aiming), little.
+Two controls for a game's learned-reward runs, each the preset's agent with no labels and no r̂:
+
+* ``--pay living`` (the control for ``--show-game-ends``): each game is an episode, as the
+  true-reward baseline plays it, and the reward is ``--reward-per-step`` for every step alive,
+  nothing else. With ``--show-game-ends`` a learned-reward agent sees a game's end, and the end
+  is itself information about the reward (losing stops every later reward) that the labels did
+  not give; what this agent scores is what the end alone teaches. Where staying alive needs the
+  score (SpaceInvaders' aliens end the game when they land) that can be a lot.
+* ``--pay label``: the paper's endless play (no game end reaches the agent), paid exactly what
+  synthetic teachers judge (the score, and the end penalty for a lost game): the best a learned
+  r̂ could do in that setting, were it the teacher's reward itself.
 
 Evaluations: ``--eval-episodes`` games every ``--eval-every`` steps (seeded as a run's,
 :func:`rlhp.evaluation.eval_seed`), then the final policy on ``--final-episodes`` games from
@@ -34,7 +39,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=500_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--algo", default="ppo")
-    parser.add_argument("--reward-per-step", type=float, default=0.1)
+    parser.add_argument("--pay", choices=("living", "label"), default="living")
+    parser.add_argument("--reward-per-step", type=float, default=0.1, help="--pay living")
     parser.add_argument("--eval-every", type=int, default=100_000)
     parser.add_argument("--eval-episodes", type=int, default=8)
     parser.add_argument("--final-episodes", type=int, default=30)
@@ -45,7 +51,7 @@ def main() -> None:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
     from rlhp.agents import make_agent
     from rlhp.config import TrainConfig
@@ -53,17 +59,33 @@ def main() -> None:
     from rlhp.reward_wrapper import LearnedRewardVecEnv
     from rlhp.training import run_preset
 
+    class LabelReward(VecEnvWrapper):
+        """Endless play (the env's own dones) paid ``info["label_reward"]``."""
+
+        def reset(self) -> np.ndarray:
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, _, dones, infos = self.venv.step_wait()
+            paid = [info.get("label_reward", info["true_reward"]) for info in infos]
+            return obs, np.asarray(paid, dtype=np.float32), dones, infos
+
     cfg = TrainConfig.for_env(args.env, algo=args.algo, show_game_ends=True)
     preset = run_preset(cfg)  # refuses an env without endless play, as the option does
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
 
-    def living(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return np.full(len(obs), args.reward_per_step, dtype=np.float32)
-
     base = DummyVecEnv([lambda: Monitor(preset.make_env()) for _ in range(preset.n_envs)])
     base.seed(args.seed)
-    venv = LearnedRewardVecEnv(base, living, preset.segment_steps, show_game_ends=True)
+    venv: VecEnv
+    if args.pay == "living":
+
+        def living(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+            return np.full(len(obs), args.reward_per_step, dtype=np.float32)
+
+        venv = LearnedRewardVecEnv(base, living, preset.segment_steps, show_game_ends=True)
+    else:
+        venv = LabelReward(base)
     agent = make_agent(cfg.algo, venv, preset, args.seed)
 
     def policy(obs: np.ndarray) -> np.ndarray:
@@ -92,14 +114,16 @@ def main() -> None:
                 self.next += args.eval_every
             return True
 
-    print(f"{cfg.algo} on {args.env}, seed {args.seed}: {args.reward_per_step} a step alive")
+    paid = f"{args.reward_per_step} a step alive" if args.pay == "living" else "the label reward"
+    print(f"{cfg.algo} on {args.env}, seed {args.seed}: {paid}")
     agent.learn(args.steps, callback=Evaluate())
     final = evaluate(preset, policy, args.final_episodes, args.final_seed)
     print(f"final policy, {args.final_episodes} games: {np.mean(final):.2f}")
     result = {
-        "command": "python benchmarks/survival_control.py "
-        f"--env {args.env} --steps {args.steps} --seed {args.seed} "
-        f"--reward-per-step {args.reward_per_step}",
+        "command": "python benchmarks/reward_controls.py "
+        f"--env {args.env} --steps {args.steps} --seed {args.seed} --pay {args.pay}"
+        + (f" --reward-per-step {args.reward_per_step}" if args.pay == "living" else ""),
+        "pay": args.pay,
         "env": args.env,
         "algo": cfg.algo,
         "seed": args.seed,
