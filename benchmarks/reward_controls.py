@@ -41,6 +41,9 @@ def main() -> None:
     parser.add_argument("--algo", default="ppo")
     parser.add_argument("--pay", choices=("living", "label"), default="living")
     parser.add_argument("--reward-per-step", type=float, default=0.1, help="--pay living")
+    parser.add_argument(
+        "--end-penalty", type=float, default=None, help="--pay label (default: the preset's)"
+    )
     parser.add_argument("--eval-every", type=int, default=100_000)
     parser.add_argument("--eval-episodes", type=int, default=8)
     parser.add_argument("--final-episodes", type=int, default=30)
@@ -70,7 +73,9 @@ def main() -> None:
             paid = [info.get("label_reward", info["true_reward"]) for info in infos]
             return obs, np.asarray(paid, dtype=np.float32), dones, infos
 
-    cfg = TrainConfig.for_env(args.env, algo=args.algo, show_game_ends=True)
+    cfg = TrainConfig.for_env(
+        args.env, algo=args.algo, show_game_ends=True, end_penalty=args.end_penalty
+    )
     preset = run_preset(cfg)  # refuses an env without endless play, as the option does
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
@@ -122,7 +127,8 @@ def main() -> None:
     result = {
         "command": "python benchmarks/reward_controls.py "
         f"--env {args.env} --steps {args.steps} --seed {args.seed} --pay {args.pay}"
-        + (f" --reward-per-step {args.reward_per_step}" if args.pay == "living" else ""),
+        + (f" --reward-per-step {args.reward_per_step}" if args.pay == "living" else "")
+        + (f" --end-penalty {args.end_penalty:g}" if args.end_penalty is not None else ""),
         "pay": args.pay,
         "env": args.env,
         "algo": cfg.algo,
