@@ -12,8 +12,9 @@ Two controls for a game's learned-reward runs, each the preset's agent with no l
   not give; what this agent scores is what the end alone teaches. Where staying alive needs the
   score (SpaceInvaders' aliens end the game when they land) that can be a lot.
 * ``--pay label``: the paper's endless play (no game end reaches the agent), paid exactly what
-  synthetic teachers judge (the score, and the end penalty for a lost game): the best a learned
-  r̂ could do in that setting, were it the teacher's reward itself.
+  synthetic teachers judge (the score, and the end penalty for a lost game): what r̂'s agent
+  would get were r̂ the teacher's reward itself. (Not a bound: a learned r̂ is normalised and
+  squeezes the penalty, and on MinAtar's Breakout its agents beat this one.)
 
 Evaluations: ``--eval-episodes`` games every ``--eval-every`` steps (seeded as a run's,
 :func:`rlhp.evaluation.eval_seed`), then the final policy on ``--final-episodes`` games from
