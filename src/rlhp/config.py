@@ -147,6 +147,7 @@ class TrainConfig:
     # true-reward baseline does. Off keeps the paper's endless play (A.2: "we removed ... episode
     # end signals"), whose end reaches the agent only through r̂; on, the end itself tells the
     # agent something about the reward (losing stops its returns), which the labels did not.
+    # A diagnostic: on MinAtar's SpaceInvaders it did not help (docs/results.md, 2026-12-21).
     show_game_ends: bool = False
     label_rate_c: float | None = None
     # Segments per query: 2 (the paper's pairs) up to 6, which the teacher ranks.
