@@ -9,8 +9,10 @@ import platform
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import psutil
 
@@ -92,3 +94,48 @@ def train(
         if (run_dir / "store-size.json").exists():
             sizes = [tuple(s) for s in json.loads((run_dir / "store-size.json").read_text())]
     return TrainResult(json.loads(summary_path.read_text()), samples, sizes)
+
+
+def evaluating_callback(
+    preset: Any,
+    policy: Callable[[Any], Any],
+    episodes: int,
+    seed: int,
+    every: int,
+    curve: list[dict[str, float]],
+) -> Any:
+    """A Stable-Baselines3 callback that evaluates ``policy`` every ``every`` env steps.
+
+    Each evaluation plays ``episodes`` games of ``preset`` on the true reward, seeded as a run's
+    evaluation of the same number is (:func:`rlhp.evaluation.eval_seed`), prints one line and
+    appends ``{env_steps, true_return_mean, wall_seconds}`` to ``curve``.
+    """
+    import numpy as np
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from rlhp.evaluation import eval_seed, evaluate
+
+    start = time.perf_counter()
+
+    class Evaluate(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next = every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                returns = evaluate(preset, policy, episodes, eval_seed(seed, len(curve)))
+                row = {
+                    "env_steps": self.num_timesteps,
+                    "true_return_mean": float(np.mean(returns)),
+                    "wall_seconds": round(time.perf_counter() - start, 1),
+                }
+                curve.append(row)
+                print(
+                    f"{row['env_steps']:>9,}  true return {row['true_return_mean']:9.1f}",
+                    flush=True,
+                )
+                self.next += every
+            return True
+
+    return Evaluate()

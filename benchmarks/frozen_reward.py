@@ -22,12 +22,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from common import machine
+from common import evaluating_callback, machine
 from cross_reward import reward_versions
 
 
@@ -47,13 +46,11 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
     from rlhp.agents import make_agent
     from rlhp.api import LearnedReward, latest_reward_path, open_run
-    from rlhp.evaluation import eval_seed, evaluate
     from rlhp.training import run_preset
 
     _, cfg = open_run(args.run)
@@ -82,31 +79,10 @@ def main() -> None:
         return agent.predict(seen, deterministic=cfg.eval_deterministic)[0]
 
     curve: list[dict[str, float]] = []
-    start = time.perf_counter()
-
-    class Evaluate(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.next = args.eval_every
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next:
-                returns = evaluate(preset, policy, episodes, eval_seed(seed, len(curve)))
-                row = {
-                    "env_steps": self.num_timesteps,
-                    "true_return_mean": float(np.mean(returns)),
-                    "wall_seconds": round(time.perf_counter() - start, 1),
-                }
-                curve.append(row)
-                print(
-                    f"{row['env_steps']:>9,}  true return {row['true_return_mean']:9.1f}",
-                    flush=True,
-                )
-                self.next += args.eval_every
-            return True
+    evaluating = evaluating_callback(preset, policy, episodes, seed, args.eval_every, curve)
 
     print(f"{cfg.algo} on {cfg.env_id}, seed {seed}, r̂ fixed: {model_path}")
-    agent.learn(steps, callback=Evaluate())
+    agent.learn(steps, callback=evaluating)
     result = {
         "run": str(args.run),
         "reward_model": str(model_path),

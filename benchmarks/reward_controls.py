@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import machine
+from common import evaluating_callback, machine
 
 
 def main() -> None:
@@ -53,13 +53,12 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
     from rlhp.agents import make_agent
     from rlhp.config import TrainConfig
-    from rlhp.evaluation import eval_seed, evaluate
+    from rlhp.evaluation import evaluate
     from rlhp.reward_wrapper import LearnedRewardVecEnv
     from rlhp.training import run_preset
 
@@ -99,30 +98,13 @@ def main() -> None:
 
     curve: list[dict[str, float]] = []
     start = time.perf_counter()
-
-    class Evaluate(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.next = args.eval_every
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next:
-                returns = evaluate(
-                    preset, policy, args.eval_episodes, eval_seed(args.seed, len(curve))
-                )
-                row = {
-                    "env_steps": self.num_timesteps,
-                    "true_return_mean": float(np.mean(returns)),
-                    "wall_seconds": round(time.perf_counter() - start, 1),
-                }
-                curve.append(row)
-                print(f"{row['env_steps']:>9,}  score {row['true_return_mean']:7.2f}", flush=True)
-                self.next += args.eval_every
-            return True
+    evaluating = evaluating_callback(
+        preset, policy, args.eval_episodes, args.seed, args.eval_every, curve
+    )
 
     paid = f"{args.reward_per_step} a step alive" if args.pay == "living" else "the label reward"
     print(f"{cfg.algo} on {args.env}, seed {args.seed}: {paid}")
-    agent.learn(args.steps, callback=Evaluate())
+    agent.learn(args.steps, callback=evaluating)
     final = evaluate(preset, policy, args.final_episodes, args.final_seed)
     print(f"final policy, {args.final_episodes} games: {np.mean(final):.2f}")
     result = {
