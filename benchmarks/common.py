@@ -21,6 +21,15 @@ def machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
+def write_result(path: Path | None, result: dict[str, Any]) -> None:
+    """Write a benchmark's result as indented JSON to ``path`` (its folder made), if one is given."""
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {path}")
+
+
 def rss_mb(proc: psutil.Process) -> float:
     """Resident memory of a process and all its children (the run's workers), in MiB."""
     total = 0

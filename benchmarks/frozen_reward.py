@@ -21,12 +21,11 @@ deterministic or sampled actions.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
-from common import evaluating_callback, machine
+from common import evaluating_callback, machine, write_result
 from cross_reward import reward_versions
 
 
@@ -92,10 +91,7 @@ def main() -> None:
         "curve": curve,
         "machine": machine(),
     }
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.out}")
+    write_result(args.out, result)
 
 
 if __name__ == "__main__":

@@ -25,13 +25,12 @@ evaluates), both sampled as the MinAtar presets evaluate. Writes the curve with 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from common import evaluating_callback, machine
+from common import evaluating_callback, machine, write_result
 
 
 def main() -> None:
@@ -128,10 +127,7 @@ def main() -> None:
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
     }
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.out}")
+    write_result(args.out, result)
 
 
 if __name__ == "__main__":
