@@ -20,13 +20,12 @@ the problem). This tells the two apart.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common import machine
+from common import machine, write_result
 
 if TYPE_CHECKING:
     from rlhp.reward import RewardModel
@@ -108,10 +107,8 @@ def main() -> None:
             model.load(version)
         for run_dir, eps in episodes.items():
             rows.append(score(model, run_dir, eps, version))
-    if a.out:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        result = {"reward_run": str(a.reward_run), "episodes": a.episodes, "rows": rows}
-        a.out.write_text(json.dumps({**result, "machine": machine()}, indent=2))
+    result = {"reward_run": str(a.reward_run), "episodes": a.episodes, "rows": rows}
+    write_result(a.out, {**result, "machine": machine()})
 
 
 def reward_versions(run_dir: Path, words: str | None) -> list[Path | None]:

@@ -11,11 +11,10 @@ with ``--out``.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
-from common import machine
+from common import machine, write_result
 from rlhp.inspection import evaluate_run
 
 
@@ -45,16 +44,14 @@ def main() -> None:
             f"| {run} | {row['env_steps']:,} | {row['deterministic']:.2f} | {row['sampled']:.2f} |",
             flush=True,
         )
-    if a.out is not None:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        report = {
-            "command": f"python benchmarks/eval_policy.py {' '.join(map(str, a.runs))} "
-            f"--episodes {a.episodes} --seed {a.seed}",
-            "machine": machine(),
-            "date": time.strftime("%Y-%m-%d"),
-            "rows": rows,
-        }
-        a.out.write_text(json.dumps(report, indent=2))
+    report = {
+        "command": f"python benchmarks/eval_policy.py {' '.join(map(str, a.runs))} "
+        f"--episodes {a.episodes} --seed {a.seed}",
+        "machine": machine(),
+        "date": time.strftime("%Y-%m-%d"),
+        "rows": rows,
+    }
+    write_result(a.out, report)
 
 
 if __name__ == "__main__":
