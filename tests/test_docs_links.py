@@ -6,13 +6,15 @@ punctuation dropped, spaces turned into hyphens, and ``-1``, ``-2``, ... on repe
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FENCE = re.compile(r"^```.*?^```", re.S | re.M)
+# A fenced block, also one indented inside a list item.
+FENCE = re.compile(r"^[ \t]*```.*?^[ \t]*```", re.S | re.M)
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 HEADING = re.compile(r"^#{1,6}\s+(.*?)\s*$", re.M)
 
@@ -29,6 +31,11 @@ def heading_ids(markdown: str) -> set[str]:
     return ids
 
 
+@functools.cache
+def file_heading_ids(path: Path) -> frozenset[str]:
+    return frozenset(heading_ids(path.read_text()))
+
+
 def broken_links(page: Path) -> list[str]:
     broken = []
     for target in LINK.findall(FENCE.sub("", page.read_text())):
@@ -38,7 +45,7 @@ def broken_links(page: Path) -> list[str]:
         linked = (page.parent / path) if path else page
         if not linked.exists():
             broken.append(f"{target}: no such file")
-        elif anchor and linked.suffix == ".md" and anchor not in heading_ids(linked.read_text()):
+        elif anchor and linked.suffix == ".md" and anchor not in file_heading_ids(linked.resolve()):
             broken.append(f"{target}: no such heading")
     return broken
 
@@ -58,7 +65,10 @@ def test_heading_ids_follow_githubs_rule() -> None:
 
 
 def test_a_broken_anchor_is_found(tmp_path: Path) -> None:
-    (tmp_path / "a.md").write_text("# A\n[ok](b.md#b-part) [bad](b.md#b) [gone](c.md)\n")
+    (tmp_path / "a.md").write_text(
+        "# A\n[ok](b.md#b-part) [bad](b.md#b) [gone](c.md)\n"
+        "- in a list item's code, not a link:\n  ```python\n  x[i](nowhere.md)\n  ```\n"
+    )
     (tmp_path / "b.md").write_text("# B part\n")
     assert broken_links(tmp_path / "a.md") == ["b.md#b: no such heading", "c.md: no such file"]
 
