@@ -1,0 +1,121 @@
+"""Would a finished off-policy run have caught up with more steps? Its agent, trained on.
+
+    python benchmarks/continue_run.py runs/hopper-pebble/Hopper-v5/labels700-pebble-seg25-s3 \\
+        --steps 50000 --out benchmarks/results/hopper-pebble-700/continue-700-s3.json
+
+Two learned-reward runs can end far apart at the same step while their reward models rank the
+same behaviours alike (``benchmarks/cross_reward.py``): one agent may only be late. This loads
+a run's newest checkpoint whole (the policy, its optimisers and entropy coefficient, the replay
+buffer as it was relabelled last, the final r̂), and trains the agent ``--steps`` more env steps
+on that r̂ held fixed (no labels, no refits; the buffer already holds that r̂, so nothing is
+relabelled). It evaluates the loaded policy first, which should reproduce the run's last
+evaluation, then every ``--eval-every`` steps, ``--eval-episodes`` episodes seeded as the run's
+own evaluations continue (``rlhp.evaluation.eval_seed``, k counted on from the run's).
+
+Only for SAC runs (their replay buffer is in the checkpoint); an on-policy run has nothing to
+carry over but its policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from common import machine, write_result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path, help="a finished learned-reward SAC run directory")
+    parser.add_argument("--steps", type=int, default=50_000, help="env steps to train on")
+    parser.add_argument("--eval-every", type=int, default=25_000)
+    parser.add_argument("--eval-episodes", type=int, default=None, help="default: the run's final")
+    parser.add_argument("--out", type=Path, default=None, help="write the curve as JSON here")
+    args = parser.parse_args()
+
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rlhp.api import LearnedReward, find_checkpoint, latest_reward_path, open_run
+    from rlhp.checkpoints import Checkpoints
+    from rlhp.evaluation import eval_seed, evaluate
+    from rlhp.training import run_preset
+
+    rundir, cfg = open_run(args.run)
+    if cfg.reward != "learned" or cfg.algo != "sac":
+        raise SystemExit(f"error: {args.run} is not a learned-reward SAC run")
+    if args.steps <= 0:
+        raise SystemExit(f"error: --steps must be positive, got {args.steps}")
+    preset = run_preset(cfg)
+    if preset.normalize_for(cfg.algo):
+        raise SystemExit("error: runs under VecNormalize are not supported here")
+    ckpt = find_checkpoint(rundir.root, None)
+    reward_path = latest_reward_path(rundir.root)
+    episodes = args.eval_episodes or cfg.final_eval_episodes
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+
+    venv = DummyVecEnv(
+        [lambda: Monitor(LearnedReward(preset.make_env(), args.run, reward_path))] * preset.n_envs
+    )
+    venv.seed(cfg.seed + 1)
+    agent = SAC.load(ckpt / Checkpoints.POLICY, env=venv, device="cpu")
+    agent.load_replay_buffer(ckpt / Checkpoints.REPLAY)
+    start_steps = agent.num_timesteps
+    # The run evaluated at eval_every, 2·eval_every, ... as k = 0, 1, ...: the loaded policy's
+    # evaluation repeats the run's last one (k of start_steps), the later ones count on.
+    first_k = max(0, start_steps // cfg.eval_every - 1)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return agent.predict(obs, deterministic=cfg.eval_deterministic)[0]
+
+    curve: list[dict[str, float]] = []
+    started = time.perf_counter()
+
+    def record(step: int) -> None:
+        k = first_k + len(curve)
+        returns = evaluate(preset, policy, episodes, eval_seed(cfg.seed, k))
+        row = {
+            "env_steps": step,
+            "true_return_mean": float(np.mean(returns)),
+            "true_return_std": float(np.std(returns)),
+            "wall_seconds": round(time.perf_counter() - started, 1),
+        }
+        curve.append(row)
+        print(f"{step:>9,}  true return {row['true_return_mean']:9.1f}", flush=True)
+
+    class Evaluate(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next = start_steps + args.eval_every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                record(self.num_timesteps)
+                self.next += args.eval_every
+            return True
+
+    print(f"sac on {cfg.env_id}, seed {cfg.seed}, from {ckpt.name}, r̂ fixed: {reward_path}")
+    record(start_steps)
+    agent.learn(args.steps, callback=Evaluate(), reset_num_timesteps=False)
+    result = {
+        "run": str(args.run),
+        "checkpoint": str(ckpt),
+        "seed": cfg.seed,
+        "from_steps": start_steps,
+        "steps": args.steps,
+        "eval_episodes": episodes,
+        "curve": curve,
+        "machine": machine(),
+    }
+    write_result(args.out, result)
+
+
+if __name__ == "__main__":
+    main()
