@@ -534,3 +534,25 @@ def test_no_renderer(inverted_pendulum, tmp_path, gl, message):
 def test_learned_reward_refuses_another_task(pendulum):
     with pytest.raises(RlhpError, match="reward model takes observations"):
         rlhp.LearnedReward(gym.make("CartPole-v1"), pendulum)
+
+
+def test_the_writer_stays_alive_across_a_wall_clock_step_and_a_reused_pid_does_not(tmp_path):
+    # Start times are boot time + uptime, and the boot time moves when the clock is stepped:
+    # on a 2-hour run the live writer once seemed to have started 13 s after its lock's "since".
+    import socket
+
+    import psutil
+
+    from rlhp.inspection import _writer
+
+    me = psutil.Process()
+    lock = tmp_path / "lock"
+
+    def since(seconds_before_start: float) -> tuple[int | None, bool | None]:
+        holder = {"pid": me.pid, "host": socket.gethostname()}
+        lock.write_text(json.dumps({**holder, "since": me.create_time() - seconds_before_start}))
+        return _writer(lock)
+
+    assert since(-5.0) == (me.pid, True)  # announced just after it started, as usual
+    assert since(13.0) == (me.pid, True)  # the clock stepped forward since
+    assert since(3600.0) == (me.pid, False)  # started an hour after the lock: a reused pid

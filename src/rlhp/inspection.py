@@ -194,6 +194,10 @@ def _newest(store: Any, table: str) -> float | None:
     return None if not rows or rows[0]["t"] is None else float(rows[0]["t"])
 
 
+# How much later than the lock's "since" the writer's start may seem (clock steps; see _writer).
+CLOCK_STEP_MARGIN_S = 300.0
+
+
 def _writer(lock: Path) -> tuple[int | None, bool | None]:
     """The pid that ``rlhp train`` wrote into the run's lock, and whether it still runs here."""
     import socket
@@ -209,9 +213,11 @@ def _writer(lock: Path) -> tuple[int | None, bool | None]:
         return pid, None  # another machine's process: cannot tell from here
     try:
         proc = psutil.Process(pid)
-        alive = proc.status() != psutil.STATUS_ZOMBIE and proc.create_time() <= float(
-            holder.get("since", math.inf)
-        )
+        # A process started after the writer announced itself has only reused its pid. Start
+        # times are read as boot time + uptime, and the boot time moves whenever the wall clock
+        # is stepped (NTP, a VM's host): seen 13 s later on a 2-hour run. So a margin.
+        started_after = proc.create_time() - float(holder.get("since", math.inf))
+        alive = proc.status() != psutil.STATUS_ZOMBIE and started_after <= CLOCK_STEP_MARGIN_S
     except (psutil.NoSuchProcess, psutil.AccessDenied):
         alive = False
     return pid, alive
