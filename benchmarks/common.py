@@ -112,38 +112,45 @@ def evaluating_callback(
     seed: int,
     every: int,
     curve: list[dict[str, float]],
+    start_step: int = 0,
+    first_index: int = 0,
 ) -> Any:
     """A Stable-Baselines3 callback that evaluates ``policy`` every ``every`` env steps.
 
     Each evaluation plays ``episodes`` games of ``preset`` on the true reward, seeded as a run's
     evaluation of the same number is (:func:`rlhp.evaluation.eval_seed`), prints one line and
-    appends ``{env_steps, true_return_mean, wall_seconds}`` to ``curve``.
+    appends ``{env_steps, true_return_mean, true_return_std, wall_seconds}`` to ``curve``. An
+    agent that goes on from ``start_step`` (a loaded checkpoint's) is first evaluated at
+    ``start_step + every``, its evaluations numbered on from ``first_index``; the callback's
+    ``record(step)`` evaluates at once (the loaded policy, before it learns).
     """
     import numpy as np
     from stable_baselines3.common.callbacks import BaseCallback
 
     from rlhp.evaluation import eval_seed, evaluate
 
-    start = time.perf_counter()
+    started = time.perf_counter()
 
     class Evaluate(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.next = every
+            self.next = start_step + every
+
+        def record(self, step: int) -> None:
+            index = first_index + len(curve)
+            returns = evaluate(preset, policy, episodes, eval_seed(seed, index))
+            row = {
+                "env_steps": step,
+                "true_return_mean": float(np.mean(returns)),
+                "true_return_std": float(np.std(returns)),
+                "wall_seconds": round(time.perf_counter() - started, 1),
+            }
+            curve.append(row)
+            print(f"{step:>9,}  true return {row['true_return_mean']:9.1f}", flush=True)
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next:
-                returns = evaluate(preset, policy, episodes, eval_seed(seed, len(curve)))
-                row = {
-                    "env_steps": self.num_timesteps,
-                    "true_return_mean": float(np.mean(returns)),
-                    "wall_seconds": round(time.perf_counter() - start, 1),
-                }
-                curve.append(row)
-                print(
-                    f"{row['env_steps']:>9,}  true return {row['true_return_mean']:9.1f}",
-                    flush=True,
-                )
+                self.record(self.num_timesteps)
                 self.next += every
             return True
 

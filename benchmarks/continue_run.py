@@ -19,12 +19,11 @@ carry over but its policy.
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
-from common import machine, write_result
+from common import evaluating_callback, machine, write_result
 
 
 def main() -> None:
@@ -38,13 +37,11 @@ def main() -> None:
 
     import torch
     from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from rlhp.api import LearnedReward, find_checkpoint, latest_reward_path, open_run
     from rlhp.checkpoints import Checkpoints
-    from rlhp.evaluation import eval_seed, evaluate
     from rlhp.training import run_preset
 
     rundir, cfg = open_run(args.run)
@@ -76,34 +73,13 @@ def main() -> None:
         return agent.predict(obs, deterministic=cfg.eval_deterministic)[0]
 
     curve: list[dict[str, float]] = []
-    started = time.perf_counter()
-
-    def record(step: int) -> None:
-        k = first_k + len(curve)
-        returns = evaluate(preset, policy, episodes, eval_seed(cfg.seed, k))
-        row = {
-            "env_steps": step,
-            "true_return_mean": float(np.mean(returns)),
-            "true_return_std": float(np.std(returns)),
-            "wall_seconds": round(time.perf_counter() - started, 1),
-        }
-        curve.append(row)
-        print(f"{step:>9,}  true return {row['true_return_mean']:9.1f}", flush=True)
-
-    class Evaluate(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.next = start_steps + args.eval_every
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next:
-                record(self.num_timesteps)
-                self.next += args.eval_every
-            return True
+    evaluating = evaluating_callback(
+        preset, policy, episodes, cfg.seed, args.eval_every, curve, start_steps, first_k
+    )
 
     print(f"sac on {cfg.env_id}, seed {cfg.seed}, from {ckpt.name}, r̂ fixed: {reward_path}")
-    record(start_steps)
-    agent.learn(args.steps, callback=Evaluate(), reset_num_timesteps=False)
+    evaluating.record(start_steps)
+    agent.learn(args.steps, callback=evaluating, reset_num_timesteps=False)
     result = {
         "run": str(args.run),
         "checkpoint": str(ckpt),

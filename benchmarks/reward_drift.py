@@ -37,6 +37,7 @@ def main() -> None:
 
     from rlhp.api import find_checkpoint, load
     from rlhp.checkpoints import Checkpoints
+    from rlhp.consumers import buffered_steps
     from rlhp.errors import RlhpError
 
     torch.set_num_threads(1)
@@ -54,13 +55,10 @@ def main() -> None:
             raise SystemExit(f"error: {run_dir} has fewer than 2 saved reward versions")
         with buffer_path.open("rb") as f:
             buffer = pickle.load(f)
-        stored = buffer.buffer_size if buffer.full else buffer.pos
+        all_obs, all_actions = buffered_steps(buffer)
+        stored = len(all_obs)
         idx = np.random.default_rng(args.seed).choice(stored, min(args.sample, stored), False)
-        # SB3 stores SAC's actions scaled to [-1, 1]; r̂ was fitted on the env's own actions.
-        obs = buffer.observations[idx, 0]
-        actions = buffer.actions[idx, 0]
-        low, high = buffer.action_space.low, buffer.action_space.high
-        actions = low + (actions + 1.0) * 0.5 * (high - low)
+        obs, actions = all_obs[idx], all_actions[idx]
         scores = []
         for path in versions:
             model.load(path)

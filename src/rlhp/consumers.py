@@ -16,6 +16,7 @@ from typing import Protocol
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from rlhp.reward import RewardModel
@@ -77,28 +78,34 @@ def reset_critic(agent: OffPolicyAlgorithm) -> None:
 
 
 def relabel_buffer(agent: OffPolicyAlgorithm, model: RewardModel) -> int:
-    """Recompute the rewards of every transition in ``agent``'s replay buffer; returns how many.
-
-    The buffer holds the raw observations (SB3 keeps the un-normalised ones beside VecNormalize)
-    and, for Box action spaces, actions scaled to [−1, 1]: they are unscaled before r̂, which
-    was learned on the env's own actions.
-    """
+    """Recompute the rewards of every transition in ``agent``'s replay buffer; returns how many."""
     buf = agent.replay_buffer
     assert buf is not None, "the agent has no replay buffer"
-    n = buf.buffer_size if buf.full else buf.pos
-    if n == 0:
+    flat_obs, flat_act = buffered_steps(buf)
+    if len(flat_obs) == 0:
         return 0
-    obs = buf.observations[:n]  # (n, n_envs, *obs_shape)
-    actions = buf.actions[:n]
-    space = agent.action_space
-    if isinstance(space, gym.spaces.Box):
-        low, high = space.low, space.high
-        actions = low + (actions + 1.0) * 0.5 * (high - low)
-    flat_obs = obs.reshape(-1, *obs.shape[2:])
-    flat_act = actions.reshape(n * obs.shape[1], *actions.shape[2:])
     rewards = np.empty(len(flat_obs), dtype=np.float32)
     for start in range(0, len(flat_obs), RELABEL_BATCH):
         stop = start + RELABEL_BATCH
         rewards[start:stop] = model.predict(flat_obs[start:stop], flat_act[start:stop])
-    buf.rewards[:n] = rewards.reshape(n, obs.shape[1])
+    n = len(rewards) // buf.n_envs
+    buf.rewards[:n] = rewards.reshape(n, buf.n_envs)
     return len(rewards)
+
+
+def buffered_steps(buf: ReplayBuffer) -> tuple[np.ndarray, np.ndarray]:
+    """Every transition a replay buffer holds, as r̂ takes them: ``(n · n_envs, ...)``
+    observations and actions, in the order of ``buf.rewards[:n].reshape(-1)``.
+
+    The buffer holds the raw observations (SB3 keeps the un-normalised ones beside VecNormalize)
+    and, for Box action spaces, actions scaled to [−1, 1]: they are unscaled, since r̂ was
+    learned on the env's own actions.
+    """
+    n = buf.buffer_size if buf.full else buf.pos
+    obs = buf.observations[:n]  # (n, n_envs, *obs_shape)
+    actions = buf.actions[:n]
+    space = buf.action_space
+    if isinstance(space, gym.spaces.Box):
+        low, high = space.low, space.high
+        actions = low + (actions + 1.0) * 0.5 * (high - low)
+    return obs.reshape(-1, *obs.shape[2:]), actions.reshape(-1, *actions.shape[2:])
