@@ -155,3 +155,20 @@ def evaluating_callback(
             return True
 
     return Evaluate()
+
+
+def learned_reward_venv(preset: Any, run_dir: Path, reward_path: Path) -> Any:
+    """``preset.n_envs`` copies of the run's env paid one saved r̂, held fixed, in a DummyVecEnv.
+
+    Each env is ``Monitor(rlhp.LearnedReward(...))``: the agent sees r̂, ``info`` keeps the true
+    reward, and SB3's episode statistics count r̂.
+    """
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rlhp.api import LearnedReward
+
+    def make() -> Any:
+        return Monitor(LearnedReward(preset.make_env(), run_dir, reward_path))
+
+    return DummyVecEnv([make] * preset.n_envs)

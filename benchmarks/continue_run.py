@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import evaluating_callback, machine, write_result
+from common import evaluating_callback, learned_reward_venv, machine, write_result
 
 
 def main() -> None:
@@ -37,10 +37,8 @@ def main() -> None:
 
     import torch
     from stable_baselines3 import SAC
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.api import LearnedReward, find_checkpoint, latest_reward_path, open_run
+    from rlhp.api import find_checkpoint, latest_reward_path, open_run
     from rlhp.checkpoints import Checkpoints
     from rlhp.training import run_preset
 
@@ -58,9 +56,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
 
-    venv = DummyVecEnv(
-        [lambda: Monitor(LearnedReward(preset.make_env(), args.run, reward_path))] * preset.n_envs
-    )
+    venv = learned_reward_venv(preset, args.run, reward_path)
     venv.seed(cfg.seed + 1)
     agent = SAC.load(ckpt / Checkpoints.POLICY, env=venv, device="cpu")
     agent.load_replay_buffer(ckpt / Checkpoints.REPLAY)

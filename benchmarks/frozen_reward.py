@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import evaluating_callback, machine, write_result
+from common import evaluating_callback, learned_reward_venv, machine, write_result
 from cross_reward import reward_versions
 
 
@@ -45,11 +45,10 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
     from rlhp.agents import make_agent
-    from rlhp.api import LearnedReward, latest_reward_path, open_run
+    from rlhp.api import latest_reward_path, open_run
     from rlhp.training import run_preset
 
     _, cfg = open_run(args.run)
@@ -63,9 +62,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(seed)
 
-    base = DummyVecEnv(
-        [lambda: Monitor(LearnedReward(preset.make_env(), args.run, model_path))] * preset.n_envs
-    )
+    base = learned_reward_venv(preset, args.run, model_path)
     base.seed(seed)
     venv: VecEnv = base
     if preset.normalize_for(cfg.algo):

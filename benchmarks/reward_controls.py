@@ -54,6 +54,7 @@ def main() -> None:
     import torch
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
 
     from rlhp.agents import make_agent
     from rlhp.config import TrainConfig
@@ -64,7 +65,7 @@ def main() -> None:
     class LabelReward(VecEnvWrapper):
         """Endless play (the env's own dones) paid ``info["label_reward"]``."""
 
-        def reset(self) -> np.ndarray:
+        def reset(self) -> VecEnvObs:
             return self.venv.reset()
 
         def step_wait(self):

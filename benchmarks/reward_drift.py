@@ -35,7 +35,7 @@ def main() -> None:
 
     import torch
 
-    from rlhp.api import find_checkpoint, load
+    from rlhp.api import find_checkpoint, load_reward_model
     from rlhp.checkpoints import Checkpoints
     from rlhp.consumers import buffered_steps
     from rlhp.errors import RlhpError
@@ -44,15 +44,15 @@ def main() -> None:
     result: dict = {"runs": {}, "sample": args.sample, "machine": machine()}
     for run_dir in args.runs:
         try:
-            model = load(run_dir).reward_model
             buffer_path = find_checkpoint(run_dir) / Checkpoints.REPLAY
+            versions = sorted((run_dir / "models").glob("reward-v*.pt"))
+            if len(versions) < 2:
+                raise SystemExit(f"error: {run_dir} has fewer than 2 saved reward versions")
+            model = load_reward_model(run_dir, versions[0])
         except RlhpError as exc:
             raise SystemExit(f"error: {exc}") from None
-        if model is None or not buffer_path.exists():
-            raise SystemExit(f"error: {run_dir} is not a learned-reward run with a replay buffer")
-        versions = sorted((run_dir / "models").glob("reward-v*.pt"))
-        if len(versions) < 2:
-            raise SystemExit(f"error: {run_dir} has fewer than 2 saved reward versions")
+        if not buffer_path.exists():
+            raise SystemExit(f"error: {run_dir} has no replay buffer (not an off-policy run)")
         with buffer_path.open("rb") as f:
             buffer = pickle.load(f)
         all_obs, all_actions = buffered_steps(buffer)

@@ -418,6 +418,22 @@ def test_learned_reward_gives_0_for_a_non_finite_r_hat_as_the_run_did(pendulum, 
     assert r_hat == 0.0 and env.nonfinite_rewards == 1 and np.isfinite(info["true_reward"])
 
 
+def test_load_reward_model_gives_one_saved_version_of_the_runs_r_hat(pendulum, tmp_path):
+    from rlhp.api import load_reward_model
+
+    versions = sorted((pendulum / "models").glob("reward-v*.pt"))
+    assert len(versions) >= 2
+    obs = np.random.default_rng(0).normal(size=(64, 3)).astype(np.float32)
+    actions = np.random.default_rng(1).uniform(-2, 2, size=(64, 1)).astype(np.float32)
+    newest = rlhp.LearnedReward(get_preset("Pendulum-v1").make_env(), pendulum).reward_model
+    want = newest.predict(obs, actions)
+    assert np.array_equal(load_reward_model(pendulum).predict(obs, actions), want)
+    first = load_reward_model(pendulum, versions[0]).predict(obs, actions)
+    assert not np.allclose(first, want)  # another version is another r̂
+    with pytest.raises(RlhpError):
+        load_reward_model(tmp_path)
+
+
 def test_ppo_trained_on_the_learned_reward_beats_a_random_policy(pendulum):
     preset = get_preset("Pendulum-v1")
     venv = DummyVecEnv([lambda: rlhp.LearnedReward(preset.make_env(), pendulum)] * 4)

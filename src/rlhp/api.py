@@ -122,6 +122,28 @@ def latest_reward_path(run_dir: str | Path) -> Path:
     return rundir.models / latest["path"]
 
 
+def load_reward_model(run_dir: str | Path, model_path: str | Path | None = None) -> RewardModel:
+    """A run's reward model: one saved reward version, without the agent or a checkpoint.
+
+    Args:
+        run_dir: a learned-reward run directory.
+        model_path: a reward-version file (``models/reward-vNNNNN.pt``); the newest published
+            version by default. :meth:`RewardModel.load` swaps in another version later.
+
+    Raises:
+        RlhpError: not a run directory, a true-reward run, or a file that does not load.
+    """
+    rundir, cfg = open_run(run_dir)
+    path = Path(model_path) if model_path is not None else latest_reward_path(rundir.root)
+    preset = run_preset(cfg)
+    env = preset.make_env()
+    try:
+        spaces = (env.observation_space, env.action_space)
+    finally:
+        env.close()
+    return _reward_model(cfg, preset, *spaces, path)
+
+
 @dataclass
 class LoadedRun:
     """A run's policy and reward model, as of one checkpoint (see :func:`load`).
