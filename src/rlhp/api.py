@@ -216,12 +216,7 @@ def load(run_dir: str | Path, checkpoint: int | None = None) -> LoadedRun:
         venv.close()
     reward_model = None
     if cfg.reward == "learned" and (ckpt / Checkpoints.REWARD).exists():
-        env = preset.make_env()
-        try:
-            spaces = (env.observation_space, env.action_space)
-        finally:
-            env.close()
-        reward_model = _reward_model(cfg, preset, *spaces, ckpt / Checkpoints.REWARD)
+        reward_model = load_reward_model(rundir.root, ckpt / Checkpoints.REWARD)
     return LoadedRun(cfg, preset, agent, normalizer, reward_model, ckpt, env_steps)
 
 
