@@ -135,7 +135,11 @@ def load_reward_model(run_dir: str | Path, model_path: str | Path | None = None)
     """
     rundir, cfg = open_run(run_dir)
     path = Path(model_path) if model_path is not None else latest_reward_path(rundir.root)
-    preset = run_preset(cfg)
+    return _run_reward_model(cfg, run_preset(cfg), path)
+
+
+def _run_reward_model(cfg: TrainConfig, preset: EnvPreset, path: Path) -> RewardModel:
+    # The model for the run's own env's spaces (LearnedReward builds one for the user's env).
     env = preset.make_env()
     try:
         spaces = (env.observation_space, env.action_space)
@@ -216,7 +220,7 @@ def load(run_dir: str | Path, checkpoint: int | None = None) -> LoadedRun:
         venv.close()
     reward_model = None
     if cfg.reward == "learned" and (ckpt / Checkpoints.REWARD).exists():
-        reward_model = load_reward_model(rundir.root, ckpt / Checkpoints.REWARD)
+        reward_model = _run_reward_model(cfg, preset, ckpt / Checkpoints.REWARD)
     return LoadedRun(cfg, preset, agent, normalizer, reward_model, ckpt, env_steps)
 
 
