@@ -2,8 +2,8 @@
 # labels (10% of the budget) where the 350-label line's has 35? Same cells as hopper-pebble5.yaml
 # at 700 labels, with the first fit held at 35 labels (`--initial-labels 35`); the other 665 come
 # in rounds as before. Compare with labels700-pebble-seg25-s* and labels350-pebble-seg25-s* there.
-# ~48 min a cell on a free core.
-#   rlhp sweep benchmarks/specs/hopper-pebble-first35.yaml --out runs/hopper-pebble-first35 --workers 2 --seeds 3,0
+# 35-36 min a cell, two side by side on the 2-core development machine (2026-12-21).
+#   rlhp sweep benchmarks/specs/hopper-pebble-first35.yaml --out runs/hopper-pebble-first35 --workers 2
 #   rlhp report runs/hopper-pebble/Hopper-v5/true-sac-s* runs/hopper-pebble-first35/Hopper-v5/labels700-* --goal 0.9 --out /tmp/first35
 name: hopper-pebble-first35
 description: Hopper-v5, 100k steps, the PEBBLE variant (SAC, 25-step clips) at 700 labels with 35 of them in the first fit, 5 seeds
