@@ -552,14 +552,52 @@ def test_learned_reward_refuses_another_task(pendulum):
         rlhp.LearnedReward(gym.make("CartPole-v1"), pendulum)
 
 
-def test_the_writer_stays_alive_across_a_wall_clock_step_and_a_reused_pid_does_not(tmp_path):
+def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp_path):
+    # Where the kernel lists its locks (Linux), the answer is the lock itself, not the pid.
+    import socket
+
+    from rlhp.inspection import _flock_holders, _writer
+    from rlhp.rundir import RunDir, RunLock
+
+    rundir = RunDir(tmp_path / "run")
+    if _flock_holders(Path("/proc/self/stat")) is None:
+        pytest.skip("no /proc/locks here")
+    with RunLock(rundir) as lock:
+        lock.announce()
+        assert _writer(rundir.lock) == (os.getpid(), True)
+    # Released, the lock file still names this pid, which is alive: only a reused pid now.
+    assert json.loads(rundir.lock.read_text())["pid"] == os.getpid()
+    assert _writer(rundir.lock) == (os.getpid(), False)
+    # Another process holds it (a train that has not yet announced itself): alive, its pid.
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import fcntl, sys, time; f = open(sys.argv[1], 'a+'); "
+         "fcntl.flock(f.fileno(), fcntl.LOCK_EX); print('held', flush=True); time.sleep(60)",
+         str(rundir.lock)],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        assert _writer(rundir.lock) == (holder.pid, True)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert _writer(rundir.lock) == (os.getpid(), False)
+    rundir.lock.write_text(json.dumps({"pid": 1, "host": socket.gethostname() + "-x", "since": 0}))
+    assert _writer(rundir.lock) == (1, None)  # another machine's process: cannot tell
+
+
+def test_without_a_kernel_lock_list_the_writer_is_judged_by_its_start_time(tmp_path, monkeypatch):
     # Start times are boot time + uptime, and the boot time moves when the clock is stepped:
     # on a 2-hour run the live writer once seemed to have started 13 s after its lock's "since".
     import socket
 
     import psutil
 
+    from rlhp import inspection
     from rlhp.inspection import _writer
+
+    monkeypatch.setattr(inspection, "_flock_holders", lambda path: None)  # as on macOS
 
     me = psutil.Process()
     lock = tmp_path / "lock"

@@ -14,6 +14,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -198,6 +199,24 @@ def _newest(store: Any, table: str) -> float | None:
 CLOCK_STEP_MARGIN_S = 300.0
 
 
+def _flock_holders(path: Path) -> list[int] | None:
+    """The pids holding a ``flock`` on ``path``, as the kernel lists them in ``/proc/locks``;
+    None where there is no such list to read (not Linux) or the file is gone."""
+    try:
+        st = path.stat()
+        lines = Path("/proc/locks").read_text().splitlines()
+    except OSError:
+        return None
+    ident = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    holders = []
+    for line in lines:
+        fields = line.split()
+        # "3: FLOCK  ADVISORY  WRITE 19925 fe:00:5580806 0 EOF"; a waiter's line has "->".
+        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == ident:
+            holders.append(int(fields[4]))
+    return holders
+
+
 def _writer(lock: Path) -> tuple[int | None, bool | None]:
     """The pid that ``rlhp train`` wrote into the run's lock, and whether it still runs here."""
     import socket
@@ -211,6 +230,11 @@ def _writer(lock: Path) -> tuple[int | None, bool | None]:
         return None, None
     if holder.get("host") not in (None, socket.gethostname()):
         return pid, None  # another machine's process: cannot tell from here
+    # The writer holds the lock's flock until it exits, so where the kernel lists its locks
+    # the answer is exact: a pid reused by another process holds no lock on this file.
+    holders = _flock_holders(lock)
+    if holders is not None:
+        return (pid if not holders or pid in holders else holders[0]), bool(holders)
     try:
         proc = psutil.Process(pid)
         # A process started after the writer announced itself has only reused its pid. Start
