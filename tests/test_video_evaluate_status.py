@@ -553,22 +553,22 @@ def test_learned_reward_refuses_another_task(pendulum):
 
 
 def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp_path):
-    # Where the kernel lists its locks (Linux), the answer is the lock itself, not the pid.
+    # The answer is the run's lock itself, not the pid written in it.
     import socket
 
-    from rlhp.inspection import _flock_holders, _writer
+    from rlhp.inspection import _writer
     from rlhp.rundir import RunDir, RunLock
 
     rundir = RunDir(tmp_path / "run")
-    if _flock_holders(Path("/proc/self/stat")) is None:
-        pytest.skip("no /proc/locks here")
     with RunLock(rundir) as lock:
         lock.announce()
         assert _writer(rundir.lock) == (os.getpid(), True)
+        with pytest.raises(RlhpError, match="is in use"):  # asking did not open the lock
+            RunLock(rundir).acquire()
     # Released, the lock file still names this pid, which is alive: only a reused pid now.
     assert json.loads(rundir.lock.read_text())["pid"] == os.getpid()
     assert _writer(rundir.lock) == (os.getpid(), False)
-    # Another process holds it (a train that has not yet announced itself): alive, its pid.
+    # Another process holds it (a writer in another process, here not yet announced).
     holder = subprocess.Popen(
         [sys.executable, "-c",
          "import fcntl, sys, time; f = open(sys.argv[1], 'a+'); "
@@ -578,7 +578,7 @@ def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp
     )  # fmt: skip
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
-        assert _writer(rundir.lock) == (holder.pid, True)
+        assert _writer(rundir.lock)[1] is True
     finally:
         holder.kill()
         holder.wait()
@@ -587,7 +587,27 @@ def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp
     assert _writer(rundir.lock) == (1, None)  # another machine's process: cannot tell
 
 
-def test_without_a_kernel_lock_list_the_writer_is_judged_by_its_start_time(tmp_path, monkeypatch):
+def test_a_writer_starting_while_status_asks_is_not_refused(tmp_path):
+    # `rlhp status` takes the lock shared for a moment; a train starting then waits it out.
+    import fcntl
+    import threading
+
+    from rlhp.rundir import RunDir, RunLock
+
+    rundir = RunDir(tmp_path / "run")
+    rundir.root.mkdir()
+    rundir.lock.touch()
+    fd = os.open(rundir.lock, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_SH)  # a status that asks for longer than any does
+    threading.Timer(0.08, lambda: os.close(fd)).start()
+    lock = RunLock(rundir).acquire()
+    assert lock.held
+    lock.release()
+
+
+def test_where_the_lock_cannot_be_asked_the_writer_is_judged_by_its_start_time(
+    tmp_path, monkeypatch
+):
     # Start times are boot time + uptime, and the boot time moves when the clock is stepped:
     # on a 2-hour run the live writer once seemed to have started 13 s after its lock's "since".
     import socket
@@ -597,7 +617,7 @@ def test_without_a_kernel_lock_list_the_writer_is_judged_by_its_start_time(tmp_p
     from rlhp import inspection
     from rlhp.inspection import _writer
 
-    monkeypatch.setattr(inspection, "_flock_holders", lambda path: None)  # as on macOS
+    monkeypatch.setattr(inspection, "_lock_held", lambda path: None)  # e.g. an unreadable lock
 
     me = psutil.Process()
     lock = tmp_path / "lock"

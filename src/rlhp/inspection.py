@@ -199,22 +199,30 @@ def _newest(store: Any, table: str) -> float | None:
 CLOCK_STEP_MARGIN_S = 300.0
 
 
-def _flock_holders(path: Path) -> list[int] | None:
-    """The pids holding a ``flock`` on ``path``, as the kernel lists them in ``/proc/locks``;
-    None where there is no such list to read (not Linux) or the file is gone."""
+def _lock_held(path: Path) -> bool | None:
+    """Whether some process holds ``path``'s ``flock`` (a run's writer holds it until it exits,
+    however it exits); None where that cannot be asked (no such file, no flock here).
+
+    Asking takes a shared lock for a moment, on a read-only descriptor: nothing is written, and a
+    ``rlhp train`` that starts in that moment waits it out (``RunLock.acquire`` retries).
+    """
+    import fcntl
+
     try:
-        st = path.stat()
-        lines = Path("/proc/locks").read_text().splitlines()
+        fd = os.open(path, os.O_RDONLY)
     except OSError:
         return None
-    ident = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
-    holders = []
-    for line in lines:
-        fields = line.split()
-        # "3: FLOCK  ADVISORY  WRITE 19925 fe:00:5580806 0 EOF"; a waiter's line has "->".
-        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == ident:
-            holders.append(int(fields[4]))
-    return holders
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return None
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
 
 
 def _writer(lock: Path) -> tuple[int | None, bool | None]:
@@ -230,11 +238,11 @@ def _writer(lock: Path) -> tuple[int | None, bool | None]:
         return None, None
     if holder.get("host") not in (None, socket.gethostname()):
         return pid, None  # another machine's process: cannot tell from here
-    # The writer holds the lock's flock until it exits, so where the kernel lists its locks
-    # the answer is exact: a pid reused by another process holds no lock on this file.
-    holders = _flock_holders(lock)
-    if holders is not None:
-        return (pid if not holders or pid in holders else holders[0]), bool(holders)
+    # The writer holds the lock's flock until it exits, so the lock itself is the exact answer:
+    # a pid reused by another process holds no lock on this file.
+    held = _lock_held(lock)
+    if held is not None:
+        return pid, held
     try:
         proc = psutil.Process(pid)
         # A process started after the writer announced itself has only reused its pid. Start

@@ -86,6 +86,11 @@ class RunDir:
         return self.db.exists()
 
 
+# Tries to take a run's lock before it is refused as held, LOCK_RETRY_SECONDS apart.
+LOCK_TRIES = 5
+LOCK_RETRY_SECONDS = 0.05
+
+
 class RunLock:
     """The one writer of a run directory: an exclusive ``flock`` on ``RUN_DIR/lock``.
 
@@ -110,13 +115,20 @@ class RunLock:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._created = not self.path.exists()
         fh = open(self.path, "a+")  # noqa: SIM115 (held open until release)
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            text = fh.read()
-            fh.close()
-            raise RlhpError(f"{self.path.parent} is in use: {_holder(text)}") from None
+        # `rlhp status` asks whether the lock is held by taking it shared for a moment: a few
+        # short tries tell that moment from a writer, which holds it for the whole run.
+        for attempt in range(LOCK_TRIES):
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if attempt + 1 < LOCK_TRIES:
+                    time.sleep(LOCK_RETRY_SECONDS)
+                    continue
+                fh.seek(0)
+                text = fh.read()
+                fh.close()
+                raise RlhpError(f"{self.path.parent} is in use: {_holder(text)}") from None
         self._fh = fh
         return self
 
