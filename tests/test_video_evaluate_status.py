@@ -617,7 +617,7 @@ def test_where_the_lock_cannot_be_asked_the_writer_is_judged_by_its_start_time(
     from rlhp import inspection
     from rlhp.inspection import _writer
 
-    monkeypatch.setattr(inspection, "_lock_held", lambda path: None)  # e.g. an unreadable lock
+    monkeypatch.setattr(inspection, "lock_held", lambda path: None)  # e.g. an unreadable lock
 
     me = psutil.Process()
     lock = tmp_path / "lock"

@@ -14,7 +14,6 @@ import argparse
 import csv
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -23,6 +22,7 @@ from typing import Any
 
 from rlhp.cli import add_eval_policy_argument, add_run_arguments, eval_deterministic
 from rlhp.errors import RlhpError
+from rlhp.rundir import lock_held
 
 # The policy's throughput is measured over this many of the newest segments.
 RATE_SEGMENTS = 200
@@ -199,32 +199,6 @@ def _newest(store: Any, table: str) -> float | None:
 CLOCK_STEP_MARGIN_S = 300.0
 
 
-def _lock_held(path: Path) -> bool | None:
-    """Whether some process holds ``path``'s ``flock`` (a run's writer holds it until it exits,
-    however it exits); None where that cannot be asked (no such file, no flock here).
-
-    Asking takes a shared lock for a moment, on a read-only descriptor: nothing is written, and a
-    ``rlhp train`` that starts in that moment waits it out (``RunLock.acquire`` retries).
-    """
-    import fcntl
-
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    except OSError:
-        return None
-    else:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
-
-
 def _writer(lock: Path) -> tuple[int | None, bool | None]:
     """The pid that ``rlhp train`` wrote into the run's lock, and whether it still runs here."""
     import socket
@@ -240,7 +214,7 @@ def _writer(lock: Path) -> tuple[int | None, bool | None]:
         return pid, None  # another machine's process: cannot tell from here
     # The writer holds the lock's flock until it exits, so the lock itself is the exact answer:
     # a pid reused by another process holds no lock on this file.
-    held = _lock_held(lock)
+    held = lock_held(lock)
     if held is not None:
         return pid, held
     try:

@@ -115,20 +115,19 @@ class RunLock:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._created = not self.path.exists()
         fh = open(self.path, "a+")  # noqa: SIM115 (held open until release)
-        # `rlhp status` asks whether the lock is held by taking it shared for a moment: a few
-        # short tries tell that moment from a writer, which holds it for the whole run.
-        for attempt in range(LOCK_TRIES):
+        # lock_held (`rlhp status`) takes the lock shared for a moment: a few short tries tell
+        # that moment from a writer, which holds it for the whole run.
+        for attempt in range(1, LOCK_TRIES + 1):
             try:
                 fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
                 break
             except BlockingIOError:
-                if attempt + 1 < LOCK_TRIES:
-                    time.sleep(LOCK_RETRY_SECONDS)
-                    continue
-                fh.seek(0)
-                text = fh.read()
-                fh.close()
-                raise RlhpError(f"{self.path.parent} is in use: {_holder(text)}") from None
+                if attempt == LOCK_TRIES:
+                    fh.seek(0)
+                    text = fh.read()
+                    fh.close()
+                    raise RlhpError(f"{self.path.parent} is in use: {_holder(text)}") from None
+                time.sleep(LOCK_RETRY_SECONDS)
         self._fh = fh
         return self
 
@@ -159,6 +158,30 @@ class RunLock:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def lock_held(path: Path) -> bool | None:
+    """Whether some process holds the ``flock`` on a run's lock file (its writer holds it until
+    it exits, however it exits); None where that cannot be asked (no such file, no flock here).
+
+    Asking takes a shared lock for a moment, on a read-only descriptor: nothing is written, and a
+    writer that starts in that moment waits it out (:meth:`RunLock.acquire` retries).
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return None
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
 
 
 def _holder(text: str) -> str:
