@@ -112,7 +112,10 @@ def _reward_model(
 
 def latest_reward_path(run_dir: str | Path) -> Path:
     """The file of the run's newest published reward version (``models/reward-vNNNNN.pt``)."""
-    rundir, cfg = open_run(run_dir)
+    return _latest_reward_path(*open_run(run_dir))
+
+
+def _latest_reward_path(rundir: RunDir, cfg: TrainConfig) -> Path:
     if cfg.reward != "learned":
         raise RlhpError(f"{rundir.root} trained on the true reward: it has no learned reward")
     with Store(rundir.root, create=False) as store:
@@ -134,7 +137,7 @@ def load_reward_model(run_dir: str | Path, model_path: str | Path | None = None)
         RlhpError: not a run directory, a true-reward run, or a file that does not load.
     """
     rundir, cfg = open_run(run_dir)
-    path = Path(model_path) if model_path is not None else latest_reward_path(rundir.root)
+    path = Path(model_path) if model_path is not None else _latest_reward_path(rundir, cfg)
     return _run_reward_model(cfg, run_preset(cfg), path)
 
 
@@ -246,7 +249,7 @@ class LearnedReward(gym.Wrapper):
     ) -> None:
         super().__init__(env)
         rundir, cfg = open_run(run_dir)
-        path = Path(model_path) if model_path is not None else latest_reward_path(rundir.root)
+        path = Path(model_path) if model_path is not None else _latest_reward_path(rundir, cfg)
         preset = run_preset(cfg)
         self._expect_spaces(preset, env)
         self.reward_model = _reward_model(
