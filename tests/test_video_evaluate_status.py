@@ -556,7 +556,7 @@ def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp
     # The answer is the run's lock itself, not the pid written in it.
     import socket
 
-    from rlhp.inspection import _writer
+    from rlhp.inspection import RunStatus, _writer, format_status
     from rlhp.rundir import RunDir, RunLock
 
     rundir = RunDir(tmp_path / "run")
@@ -576,13 +576,31 @@ def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp
          str(rundir.lock)],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
+    ended = subprocess.Popen([sys.executable, "-c", "pass"])
+    ended.wait()
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         assert _writer(rundir.lock)[1] is True
+        # A resume that holds the lock before it writes its pid: the pid written there is a
+        # crashed writer's, gone, and is not shown as the live writer.
+        written = rundir.lock.read_text()
+        gone = {"pid": ended.pid, "host": socket.gethostname(), "since": time.time() - 60}
+        rundir.lock.write_text(json.dumps(gone))
+        assert _writer(rundir.lock) == (None, True)
+        rundir.lock.write_text("")  # a new run's writer, before it writes anything
+        assert _writer(rundir.lock) == (None, True)
+        rundir.lock.write_text(written)
     finally:
         holder.kill()
         holder.wait()
     assert _writer(rundir.lock) == (os.getpid(), False)
+    rundir.lock.write_text("")
+    assert _writer(rundir.lock) == (None, None)  # nothing written, nobody holds it
+    shown = RunStatus("r", "Hopper-v5", "sac", "learned", "sync", "running", 0, 10)
+    shown.writer_alive = True
+    assert "; rlhp train starting" in format_status(shown).splitlines()[1]
+    shown.writer_pid = 7
+    assert "; rlhp train pid 7 alive" in format_status(shown).splitlines()[1]
     rundir.lock.write_text(json.dumps({"pid": 1, "host": socket.gethostname() + "-x", "since": 0}))
     assert _writer(rundir.lock) == (1, None)  # another machine's process: cannot tell
 

@@ -200,33 +200,43 @@ CLOCK_STEP_MARGIN_S = 300.0
 
 
 def _writer(lock: Path) -> tuple[int | None, bool | None]:
-    """The pid that ``rlhp train`` wrote into the run's lock, and whether it still runs here."""
+    """The pid that ``rlhp train`` wrote into the run's lock, and whether it still runs here;
+    ``(None, True)`` while a writer holds the lock without having written its pid yet."""
     import socket
-
-    import psutil
 
     try:
         holder = json.loads(lock.read_text())
         pid = int(holder["pid"])
     except (OSError, ValueError, KeyError, TypeError):
-        return None, None
+        return None, (True if lock_held(lock) else None)  # a new run's writer, not yet announced
     if holder.get("host") not in (None, socket.gethostname()):
         return pid, None  # another machine's process: cannot tell from here
+    since = float(holder.get("since", math.inf))
     # The writer holds the lock's flock until it exits, so the lock itself is the exact answer:
     # a pid reused by another process holds no lock on this file.
     held = lock_held(lock)
-    if held is not None:
-        return pid, held
+    if held is None:
+        return pid, _runs_since(pid, since)
+    if held and not _runs_since(pid, since):
+        # Held, but the pid written is gone: a new writer (a resume, say) that has not written
+        # its own pid yet. Its pid is not known, only that it lives.
+        return None, True
+    return pid, held
+
+
+def _runs_since(pid: int, since: float) -> bool:
+    """Whether process ``pid`` runs and is the one that wrote ``since`` (not a reuse of its pid)."""
+    import psutil
+
     try:
         proc = psutil.Process(pid)
         # A process started after the writer announced itself has only reused its pid. Start
         # times are read as boot time + uptime, and the boot time moves whenever the wall clock
         # is stepped (NTP, a VM's host): seen 13 s later on a 2-hour run. So a margin.
-        started_after = proc.create_time() - float(holder.get("since", math.inf))
-        alive = proc.status() != psutil.STATUS_ZOMBIE and started_after <= CLOCK_STEP_MARGIN_S
+        started_after = proc.create_time() - since
+        return proc.status() != psutil.STATUS_ZOMBIE and started_after <= CLOCK_STEP_MARGIN_S
     except (psutil.NoSuchProcess, psutil.AccessDenied):
-        alive = False
-    return pid, alive
+        return False
 
 
 def run_status(run_dir: str | Path, now: float | None = None) -> RunStatus:
@@ -326,6 +336,8 @@ def format_status(s: RunStatus) -> str:
         state += f"; last write {_duration(s.last_activity_seconds)} ago"
     if s.writer_pid is not None and s.writer_alive is not None:
         state += f"; rlhp train pid {s.writer_pid} {'alive' if s.writer_alive else 'gone'}"
+    elif s.writer_alive:
+        state += "; rlhp train starting"
     lines.append(f"state        {state}")
     pct = 100 * s.env_steps / s.steps_budget if s.steps_budget else 0.0
     steps = f"{s.env_steps:,} / {s.steps_budget:,} ({pct:.0f}%)"
