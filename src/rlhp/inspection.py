@@ -206,12 +206,11 @@ def _writer(lock: Path) -> tuple[int | None, bool | None]:
 
     try:
         holder = json.loads(lock.read_text())
-        pid = int(holder["pid"])
+        pid, since = int(holder["pid"]), float(holder.get("since", math.inf))
     except (OSError, ValueError, KeyError, TypeError):
         return None, (True if lock_held(lock) else None)  # a new run's writer, not yet announced
     if holder.get("host") not in (None, socket.gethostname()):
         return pid, None  # another machine's process: cannot tell from here
-    since = float(holder.get("since", math.inf))
     # The writer holds the lock's flock until it exits, so the lock itself is the exact answer:
     # a pid reused by another process holds no lock on this file.
     held = lock_held(lock)
