@@ -118,7 +118,7 @@ def evaluating_callback(
     """A Stable-Baselines3 callback that evaluates ``policy`` every ``every`` env steps.
 
     Each evaluation plays ``episodes`` games of ``preset`` on the true reward, seeded as a run's
-    evaluation of the same number is (:func:`rlhp.evaluation.eval_seed`), prints one line and
+    evaluation of the same number is (:func:`rlhp.core.rng.eval_seed`), prints one line and
     appends ``{env_steps, true_return_mean, true_return_std, wall_seconds}`` to ``curve``. An
     agent that goes on from ``start_step`` (a loaded checkpoint's) is first evaluated at
     ``start_step + every``, its evaluations numbered on from ``first_index``; the callback's
@@ -127,7 +127,8 @@ def evaluating_callback(
     import numpy as np
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from rlhp.evaluation import eval_seed, evaluate
+    from rlhp.core.rng import eval_seed
+    from rlhp.loop.evaluation import evaluate
 
     started = time.perf_counter()
 
@@ -166,7 +167,7 @@ def learned_reward_venv(preset: Any, run_dir: Path, reward_path: Path) -> Any:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.api import LearnedReward
+    from rlhp.readers.api import LearnedReward
 
     def make() -> Any:
         return Monitor(LearnedReward(preset.make_env(), run_dir, reward_path))

@@ -10,7 +10,7 @@ buffer as it was relabelled last, the final r̂), and trains the agent ``--steps
 on that r̂ held fixed (no labels, no refits; the buffer already holds that r̂, so nothing is
 relabelled). It evaluates the loaded policy first, which should reproduce the run's last
 evaluation, then every ``--eval-every`` steps, ``--eval-episodes`` episodes seeded as the run's
-own evaluations continue (``rlhp.evaluation.eval_seed``, k counted on from the run's).
+own evaluations continue (``rlhp.core.rng.eval_seed``, k counted on from the run's).
 
 Only for SAC runs (their replay buffer is in the checkpoint); an on-policy run has nothing to
 carry over but its policy.
@@ -38,9 +38,9 @@ def main() -> None:
     import torch
     from stable_baselines3 import SAC
 
-    from rlhp.api import find_checkpoint, latest_reward_path, open_run
-    from rlhp.checkpoints import Checkpoints
-    from rlhp.training import run_preset
+    from rlhp.readers.api import find_checkpoint, latest_reward_path, open_run
+    from rlhp.loop.checkpoints import Checkpoints
+    from rlhp.loop.plan import run_preset
 
     rundir, cfg = open_run(args.run)
     if cfg.reward != "learned" or cfg.algo != "sac":

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 
 def rollouts(run_dir: Path, episodes: int, seed: int) -> list[dict[str, np.ndarray]]:
     """``episodes`` episodes of a run's newest policy: observations, actions, true rewards."""
-    from rlhp.api import load
+    from rlhp.readers.api import load
 
     run = load(run_dir)
     env = run.preset.make_env()
@@ -85,8 +85,8 @@ def main() -> None:
     a = p.parse_args()
     if a.episodes < 1:
         raise SystemExit(f"--episodes must be positive, got {a.episodes}")
-    from rlhp.api import load
-    from rlhp.errors import RlhpError
+    from rlhp.readers.api import load
+    from rlhp.core.errors import RlhpError
 
     try:
         model = load(a.reward_run).reward_model

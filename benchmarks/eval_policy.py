@@ -4,7 +4,7 @@
 
 Each run's newest checkpoint plays ``--episodes`` games on the true reward (episode ``k`` from
 seed ``--seed + k``, the same seeds for every run and both policies; sampled draws seeded by
-the same seed, :func:`rlhp.evaluation.seeded_draws`). Prints a table, and writes it as JSON
+the same seed, :func:`rlhp.core.rng.seeded_draws`). Prints a table, and writes it as JSON
 with ``--out``.
 """
 
@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from common import machine, write_result
-from rlhp.inspection import evaluate_run
+from rlhp.readers.inspection import evaluate_run
 
 
 def main() -> None:

@@ -13,7 +13,7 @@ refits), or on one of its earlier versions (``--reward-version``), and prints it
 each evaluation. A run that reaches the better behaviour here points at the path; one that
 settles as the original did, at the shape.
 
-Evaluations use the run's own scheme (``rlhp.evaluation.eval_seed``): ``--eval-episodes``
+Evaluations use the run's own scheme (``rlhp.core.rng.eval_seed``): ``--eval-episodes``
 episodes seeded ``seed + 100,000 + 1,000 k`` at evaluation k (0 for the first), the run's
 deterministic or sampled actions.
 """
@@ -47,9 +47,9 @@ def main() -> None:
     import torch
     from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-    from rlhp.agents import make_agent
-    from rlhp.api import latest_reward_path, open_run
-    from rlhp.training import run_preset
+    from rlhp.agents.factory import make_agent
+    from rlhp.readers.api import latest_reward_path, open_run
+    from rlhp.loop.plan import run_preset
 
     _, cfg = open_run(args.run)
     if cfg.reward != "learned":

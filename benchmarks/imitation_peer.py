@@ -94,7 +94,7 @@ def peer_env_id(env_id: str) -> str:
 
 def build_job(args: argparse.Namespace) -> dict[str, Any]:
     """The task as rlhp's preset sets it up, as plain JSON data for the worker."""
-    from rlhp.presets import get_preset
+    from rlhp.envs.presets import get_preset
 
     preset = get_preset(args.env)
     return {

@@ -28,11 +28,11 @@ import numpy as np
 import torch
 
 from common import machine, train
-from rlhp.agents import make_agent
+from rlhp.agents.factory import make_agent
 from rlhp.config import TrainConfig
-from rlhp.consumers import relabel_buffer
+from rlhp.loop.consumers import relabel_buffer
 from rlhp.reward import make_reward_model
-from rlhp.training import run_preset
+from rlhp.loop.plan import run_preset
 
 REPEATS = 200
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlhp.report import (
+from rlhp.experiments.report import (
     TRUE_VARIANT,
     fewest_reaching,
     find_runs,

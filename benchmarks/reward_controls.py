@@ -17,7 +17,7 @@ Two controls for a game's learned-reward runs, each the preset's agent with no l
   squeezes the penalty, and on MinAtar's Breakout its agents beat this one.)
 
 Evaluations: ``--eval-episodes`` games every ``--eval-every`` steps (seeded as a run's,
-:func:`rlhp.evaluation.eval_seed`), then the final policy on ``--final-episodes`` games from
+:func:`rlhp.core.rng.eval_seed`), then the final policy on ``--final-episodes`` games from
 seed ``--final-seed`` (``benchmarks/eval_policy.py``'s default: the same games as the runs it
 evaluates), both sampled as the MinAtar presets evaluate. Writes the curve with ``--out``.
 """
@@ -56,11 +56,11 @@ def main() -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
     from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
 
-    from rlhp.agents import make_agent
+    from rlhp.agents.factory import make_agent
     from rlhp.config import TrainConfig
-    from rlhp.evaluation import evaluate
-    from rlhp.reward_wrapper import LearnedRewardVecEnv
-    from rlhp.training import run_preset
+    from rlhp.loop.evaluation import evaluate
+    from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
+    from rlhp.loop.plan import run_preset
 
     class LabelReward(VecEnvWrapper):
         """Endless play (the env's own dones) paid ``info["label_reward"]``."""

@@ -35,10 +35,10 @@ def main() -> None:
 
     import torch
 
-    from rlhp.api import find_checkpoint, load_reward_model
-    from rlhp.checkpoints import Checkpoints
-    from rlhp.consumers import buffered_steps
-    from rlhp.errors import RlhpError
+    from rlhp.readers.api import find_checkpoint, load_reward_model
+    from rlhp.loop.checkpoints import Checkpoints
+    from rlhp.loop.consumers import buffered_steps
+    from rlhp.core.errors import RlhpError
 
     torch.set_num_threads(1)
     result: dict = {"runs": {}, "sample": args.sample, "machine": machine()}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from rlhp.segments import Segment
+from rlhp.core.segments import Segment
 
 
 def step_segment(

@@ -10,7 +10,7 @@ import torch
 
 from rlhp.config import ABLATIONS, TrainConfig
 from rlhp.store import Store
-from rlhp.training import train
+from rlhp.loop.run import train
 
 STEPS, LABELS = 1_500, 16
 
@@ -69,8 +69,8 @@ def test_each_ablation_changes_what_it_says(tmp_path, ablation):
 def test_each_mujoco_preset_builds_each_algorithm_with_its_values(env_id, algo):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.agents import make_agent
-    from rlhp.presets import get_preset
+    from rlhp.agents.factory import make_agent
+    from rlhp.envs.presets import get_preset
 
     preset = get_preset(env_id)
     venv = DummyVecEnv([preset.make_env])
@@ -83,7 +83,8 @@ def test_each_mujoco_preset_builds_each_algorithm_with_its_values(env_id, algo):
 
 
 def test_a_resumed_sac_run_gets_its_replay_buffer_back(tmp_path):
-    from rlhp.training import Run, plan_run
+    from rlhp.loop.plan import plan_run
+    from rlhp.loop.run import Run
 
     cfg = tiny(tmp_path, algo="sac")
     train(cfg)
@@ -103,7 +104,7 @@ def test_a_resumed_sac_run_gets_its_replay_buffer_back(tmp_path):
     [("ppo", None, 4), ("trpo", None, 2), ("sac", None, 1), ("a2c", None, 1), ("sac", 3, 3)],
 )
 def test_each_algorithm_runs_as_many_envs_as_its_tuned_values(tmp_path, algo, n_envs, expected):
-    from rlhp.training import plan_run
+    from rlhp.loop.plan import plan_run
 
     cfg = TrainConfig(env_id="Swimmer-v5", steps=STEPS, algo=algo, n_envs=n_envs,
                       run_dir=str(tmp_path / "run"))  # fmt: skip
@@ -112,7 +113,8 @@ def test_each_algorithm_runs_as_many_envs_as_its_tuned_values(tmp_path, algo, n_
 
 def test_the_reward_changes_only_between_rollouts(tmp_path):
     """An on-policy rollout's advantages come from one reward model, however often it refits."""
-    from rlhp.training import Run, plan_run
+    from rlhp.loop.plan import plan_run
+    from rlhp.loop.run import Run
 
     # A2C on Pendulum: 4 envs × 5 steps = 20-step rollouts; a refit is due every 16 steps.
     run = Run(plan_run(tiny(tmp_path, algo="a2c", round_every=16), resume=False))
@@ -143,11 +145,11 @@ def test_r_hat_for_a_whole_rollout_at_once_is_r_hat_step_by_step(algo):
     from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.callbacks import RolloutReward
-    from rlhp.config import RewardFitConfig
-    from rlhp.presets import get_preset
+    from rlhp.loop.callbacks import RolloutReward
+    from rlhp.reward.config import RewardFitConfig
+    from rlhp.envs.presets import get_preset
     from rlhp.reward import make_reward_model
-    from rlhp.reward_wrapper import LearnedRewardVecEnv
+    from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 
     preset = get_preset("Pendulum-v1")
     probe = preset.make_env()

@@ -10,18 +10,18 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3 import SAC
 
-from rlhp.asking import Asker
-from rlhp.checkpoints import RunState
-from rlhp.config import RewardFitConfig
-from rlhp.consumers import relabel_buffer
-from rlhp.progress import Board, RunInfo
-from rlhp.queries import QueryMaker
+from rlhp.feedback.asking import Asker
+from rlhp.loop.checkpoints import RunState
+from rlhp.reward.config import RewardFitConfig
+from rlhp.loop.consumers import relabel_buffer
+from rlhp.store.notices import Notices, RunInfo
+from rlhp.feedback.queries import QueryMaker
 from rlhp.reward import make_reward_model
-from rlhp.schedule import LabelSchedule
-from rlhp.segments import Segment, SegmentCutter
-from rlhp.selection import make_selector
+from rlhp.feedback.schedule import LabelSchedule
+from rlhp.core.segments import Segment, SegmentCutter
+from rlhp.feedback.selection import make_selector
 from rlhp.store import Store
-from rlhp.teachers import make_teacher
+from rlhp.feedback.teachers import make_teacher
 
 DATA = Path(__file__).parent / "data"
 SRC = Path(__file__).parent.parent / "src" / "rlhp"
@@ -88,13 +88,13 @@ def test_one_asking_step_batches_and_gives_the_whole_budget_when_final(tmp_path)
 
 def test_board_reads_what_it_writes_under_the_version_1_keys(tmp_path):
     store = Store(tmp_path)
-    board = Board(store)
-    board.write_info(RunInfo("Pendulum-v1", 50))
-    board.report_steps(1234)
-    board.report_pool_ready()
-    board.report_labels_due(7)
-    assert board.info() == RunInfo("Pendulum-v1", 50)
-    policy = board.policy()
+    notices = Notices(store)
+    notices.write_info(RunInfo("Pendulum-v1", 50))
+    notices.report_steps(1234)
+    notices.report_pool_ready()
+    notices.report_labels_due(7)
+    assert notices.info() == RunInfo("Pendulum-v1", 50)
+    policy = notices.policy()
     assert (policy.env_steps, policy.pool_ready, policy.policy_done) == (1234, True, False)
     # The stored keys are version 1's, so a v1 run directory reads the same.
     assert store.get_meta("env_steps") == 1234 and store.get_meta("labels_due") == 7
@@ -139,7 +139,7 @@ def test_a_version_1_run_killed_mid_run_resumes_under_this_code(tmp_path):
     import sqlite3
 
     from rlhp.config import TrainConfig
-    from rlhp.training import train
+    from rlhp.loop.run import train
 
     run_dir = tmp_path / "moved"
     shutil.copytree(DATA / "v1-run-killed", run_dir)

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from rlhp.cli import main
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
-from rlhp.presets import get_preset
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
+from rlhp.envs.presets import get_preset
 from rlhp.store import Store
 from rlhp.store.backup import backup_store, scheduled_backup
 from segment_helpers import step_segment
@@ -110,7 +110,7 @@ def test_scheduled_backups_keep_the_newest_two_and_the_cli(tmp_path: Path, capsy
 
 def _tiny_run(run_dir: Path, labels: int = 20) -> None:
     from rlhp.config import TrainConfig
-    from rlhp.training import train
+    from rlhp.loop.run import train
 
     cfg = TrainConfig(env_id="Pendulum-v1", steps=2_000, labels=labels, sync=True,
                       progress=False, tensorboard=False, eval_every=100_000,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rlhp.presets import get_preset
-from rlhp.segments import Segment
+from rlhp.envs.presets import get_preset
+from rlhp.core.segments import Segment
 from rlhp.web.clips import (
     MAX_CLIP_SECONDS,
     MIN_CLIP_SECONDS,
@@ -146,7 +146,7 @@ def test_classic_control_is_drawn_by_its_own_renderer_from_the_stored_state(
     # The env's renderer, fed each stored state, draws the same pictures as it did in the run.
     env = get_preset(env_id).make_env(render_mode="rgb_array")
     env.reset(seed=0)
-    from rlhp.envs import set_physics_state
+    from rlhp.envs.wrappers import set_physics_state
 
     set_physics_state(env, segment.states[5])
     expected = np.asarray(

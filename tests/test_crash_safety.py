@@ -170,8 +170,8 @@ def test_ctrl_c_checkpoints_and_exits(tmp_path):
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
 def test_workers_keep_off_the_policys_cpu_even_after_a_restart(tmp_path):
     from rlhp.config import TrainConfig
-    from rlhp.presets import get_preset
-    from rlhp.workers import Workers
+    from rlhp.envs.presets import get_preset
+    from rlhp.loop.workers import Workers
 
     Store(tmp_path).close()  # an empty run: the workers wait for the policy's first segments
     cfg = TrainConfig(env_id="Pendulum-v1", steps=STEPS, labels=LABELS, run_dir=str(tmp_path))

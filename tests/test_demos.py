@@ -9,10 +9,12 @@ from stable_baselines3 import PPO, SAC
 
 from rlhp.cli import main
 from rlhp.config import TrainConfig
-from rlhp.demos import DEMO_LABELLER, Demos, Episode, behaviour_cloning
-from rlhp.errors import RlhpError
-from rlhp.presets import get_preset
-from rlhp.training import Run, plan_run, train
+from rlhp.core.judgements import DEMO_LABELLER
+from rlhp.feedback.demos import Demos, Episode, behaviour_cloning
+from rlhp.core.errors import RlhpError
+from rlhp.envs.presets import get_preset
+from rlhp.loop.plan import plan_run
+from rlhp.loop.run import Run, train
 
 
 def scripted_demos(n: int = 4, steps: int = 200, env_id: str = "Pendulum-v1", act=None) -> Demos:
@@ -95,7 +97,7 @@ def test_after_cloning_the_observation_statistics_stay_the_demonstrations(tmp_pa
     they to run on, the agent's own first states would change what the clone sees."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from rlhp.demos import FixedStats
+    from rlhp.feedback.demos import FixedStats
 
     # InvertedPendulum's PPO runs under VecNormalize; a demonstrator that pushes against the tilt.
     act = lambda obs: np.clip([2.0 * obs[1] + 0.3 * obs[3]], -3.0, 3.0)  # noqa: E731

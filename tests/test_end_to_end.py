@@ -4,7 +4,7 @@ import csv
 import json
 
 from rlhp.config import TrainConfig
-from rlhp.training import train
+from rlhp.loop.run import train
 
 
 def test_short_run_beats_random_on_true_reward(tmp_path):

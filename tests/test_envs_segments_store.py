@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from rlhp.envs import physics_state, set_physics_state
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
-from rlhp.presets import PRESETS, get_preset
-from rlhp.segments import Segment, SegmentCutter
+from rlhp.envs.wrappers import physics_state, set_physics_state
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
+from rlhp.envs.presets import PRESETS, get_preset
+from rlhp.core.segments import Segment, SegmentCutter
 from rlhp.store import (
     SCHEMA_VERSION,
     AlreadyAnswered,
@@ -216,8 +216,8 @@ def test_mujoco_deprecation_warning_is_shown_once_per_process_and_others_pass():
     import sys
 
     code = (
-        "from rlhp.presets import get_preset\n"
-        "from rlhp.envs import _mujoco_warning\n"
+        "from rlhp.envs.presets import get_preset\n"
+        "from rlhp.envs.wrappers import _mujoco_warning\n"
         "for _ in range(3): get_preset('HalfCheetah-v5').make_env().close()\n"
         "get_preset('Hopper-v5').make_env().close()\n"
         "_mujoco_warning('some other warning')\n"

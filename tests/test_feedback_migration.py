@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlhp.errors import RlhpError
-from rlhp.feedback import TWO_CLIP_ANSWERS, Judgement
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import TWO_CLIP_ANSWERS, Judgement
 from rlhp.store import DB_NAME, SCHEMA_VERSION, Store
 
 DATA = Path(__file__).parent / "data"

@@ -6,17 +6,19 @@ import numpy as np
 import pytest
 import torch
 
-from rlhp.config import RewardFitConfig, TrainConfig
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
-from rlhp.fitting import RewardFitter
-from rlhp.presets import get_preset
-from rlhp.queries import answer_pending
-from rlhp.reliability import estimate_error_rates, labeller_reliability
+from rlhp.config import TrainConfig
+
+from rlhp.reward.config import RewardFitConfig
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
+from rlhp.reward.fitting import RewardFitter
+from rlhp.envs.presets import get_preset
+from rlhp.feedback.queries import answer_pending
+from rlhp.reward.reliability import estimate_error_rates, labeller_reliability
 from rlhp.reward import make_reward_model
 from rlhp.reward.losses import preference_loss
 from rlhp.store import Store
-from rlhp.teachers import make_teacher
+from rlhp.feedback.teachers import make_teacher
 from segment_helpers import step_segment
 
 
@@ -97,7 +99,7 @@ def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
         assert rates["eve"] > 0.3 and rates["eve"] > 4 * max(rates["ann"], rates["bob"])
         stored = store.latest_model()["metrics"]["labellers"]
         assert {r["labeller"] for r in stored} == {"ann", "bob", "eve"}
-        from rlhp.inspection import labeller_table
+        from rlhp.reward.reliability import labeller_table
 
         table = {r["labeller"]: r for r in labeller_table(store, store.latest_model())}
         assert table["eve"]["labels"] == 100 and table["eve"]["error_rate"] == pytest.approx(

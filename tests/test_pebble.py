@@ -11,14 +11,16 @@ import pytest
 import torch
 from stable_baselines3 import SAC
 
-from rlhp import warmup
-from rlhp.config import RewardFitConfig, TrainConfig
-from rlhp.consumers import reset_critic
-from rlhp.errors import RlhpError
-from rlhp.exploration import StateEntropyReward, knn_distances
+from rlhp.loop import warmup
+from rlhp.config import TrainConfig
+from rlhp.reward.config import RewardFitConfig
+from rlhp.loop.consumers import reset_critic
+from rlhp.core.errors import RlhpError
+from rlhp.agents.exploration import StateEntropyReward, knn_distances
 from rlhp.reward import make_reward_model
-from rlhp.schedule import LabelSchedule
-from rlhp.training import Run, plan_run
+from rlhp.feedback.schedule import LabelSchedule
+from rlhp.loop.plan import plan_run
+from rlhp.loop.run import Run
 
 
 def test_knn_distance_against_a_hand_computed_case():
@@ -99,7 +101,7 @@ def test_uniform_schedule_spreads_the_labels_evenly():
 
 def test_initial_labels_as_a_number_or_a_share_of_the_budget(tmp_path, capsys):
     from rlhp.cli import build_parser, config_from_args, main
-    from rlhp.presets import PRESETS
+    from rlhp.envs.presets import PRESETS
 
     def initial(env, *extra):
         args = build_parser().parse_args(["train", "--env", env, *extra])

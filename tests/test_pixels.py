@@ -12,16 +12,18 @@ import pytest
 import torch
 
 from rlhp.cli import build_parser, config_from_args
-from rlhp.config import RewardFitConfig, TrainConfig
-from rlhp.feedback import Judgement
-from rlhp.fitting import RewardFitter
-from rlhp.pixels import ContinuousPlay, MinAtarEnv
-from rlhp.presets import PRESETS, get_preset
+from rlhp.config import TrainConfig
+from rlhp.reward.config import RewardFitConfig
+from rlhp.core.judgements import Judgement
+from rlhp.reward.fitting import RewardFitter
+from rlhp.envs.pixels import ContinuousPlay, MinAtarEnv
+from rlhp.envs.presets import PRESETS, get_preset
 from rlhp.reward import EnsembleCNN, PreferenceData, make_reward_model
 from rlhp.reward.nets import PAPER_CONVS, SMALL_CONVS
-from rlhp.segments import Segment, SegmentCutter
+from rlhp.core.segments import Segment, SegmentCutter
 from rlhp.store import Store
-from rlhp.training import plan_run, train
+from rlhp.loop.plan import plan_run
+from rlhp.loop.run import train
 from rlhp.web.clips import ClipRenderer
 from segment_helpers import step_segment
 
@@ -63,7 +65,7 @@ def test_unmasked_breakout_shows_its_score_in_those_rows() -> None:
     # The mask covers something: without it, the score rows are not blank.
     import gymnasium as gym
 
-    from rlhp.pixels import register_atari
+    from rlhp.envs.pixels import register_atari
 
     register_atari()
     env = gym.wrappers.AtariPreprocessing(
@@ -134,7 +136,7 @@ def test_minatar_frames_are_uint8_channels_first() -> None:
 
 
 def test_evaluation_scores_one_game() -> None:
-    from rlhp.evaluation import evaluate
+    from rlhp.loop.evaluation import evaluate
 
     preset = PRESETS[MINATAR]
     returns = evaluate(preset, lambda obs: np.zeros(len(obs), dtype=int), 2, seed=0)
@@ -484,7 +486,7 @@ def test_cuda_without_a_gpu_is_refused_before_the_run_directory(tmp_path, capsys
     assert main(["train", "--env", MINATAR, "--device", "cuda", "--run-dir", str(run_dir)]) == 2
     assert "no CUDA GPU" in capsys.readouterr().err and not run_dir.exists()
     cfg = TrainConfig.for_env(MINATAR, run_dir=str(run_dir))
-    from rlhp.agents import resolve_device
+    from rlhp.agents.factory import resolve_device
 
     assert resolve_device(cfg.device, plan_run(cfg).preset) == "cpu", "auto: the CPU here"
 
@@ -494,7 +496,7 @@ def test_the_true_reward_baseline_sees_each_game_as_an_episode() -> None:
     # game's last frame), and the reward is the game's score; r̂'s agent never sees the end.
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.reward_wrapper import LearnedRewardVecEnv
+    from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 
     def run(reward_fn, show_game_ends=False):
         venv = LearnedRewardVecEnv(
@@ -552,7 +554,7 @@ def test_show_game_ends_is_an_option_of_endless_learned_runs(tmp_path, capsys) -
 
 def test_end_penalty_is_an_option_of_the_games_only(tmp_path, capsys) -> None:
     from rlhp.cli import main
-    from rlhp.training import run_preset
+    from rlhp.loop.plan import run_preset
 
     cfg = TrainConfig.for_env(MINATAR, end_penalty=-1.0)
     wrap = run_preset(cfg).wrap

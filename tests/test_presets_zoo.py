@@ -9,10 +9,10 @@ import pytest
 import yaml
 from torch import nn
 
-from rlhp import zoo
-from rlhp.agents import ALGORITHMS, hyperparameters
-from rlhp.presets import PRESETS, get_preset
-from rlhp.zoo import LinearSchedule, ZooError, entry_from_mapping, parse_python_value, zoo_values
+from rlhp.envs.wrappers import zoo
+from rlhp.agents.factory import ALGORITHMS, hyperparameters
+from rlhp.envs.presets import PRESETS, get_preset
+from rlhp.envs.zoo import LinearSchedule, ZooError, entry_from_mapping, parse_python_value, zoo_values
 
 needs_zoo = pytest.mark.skipif(
     zoo.hyperparams_dir() is None,
@@ -53,7 +53,7 @@ def test_an_env_without_a_preset_takes_the_zoos_values_for_each_algorithm_it_lis
 @needs_zoo
 def test_the_zoos_n_envs_reaches_the_run(tmp_path):
     from rlhp.config import TrainConfig
-    from rlhp.training import plan_run
+    from rlhp.loop.plan import plan_run
 
     cfg = TrainConfig(env_id="Acrobot-v1", steps=1000, reward="true", sync=True,
                       run_dir=str(tmp_path / "run"), progress=False)  # fmt: skip
@@ -152,7 +152,7 @@ def test_a_linear_schedule_follows_sb3s_progress_remaining():
 def test_zoo_values_reach_the_agent():
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.agents import make_agent
+    from rlhp.agents.factory import make_agent
 
     raw = {
         "learning_rate": "lin_7e-4",
@@ -178,7 +178,7 @@ def test_naming_the_algorithms_imports_no_learning_library():
     import subprocess
     import sys
 
-    code = ("import sys, rlhp.agents as a; assert a.ALGORITHMS == ('ppo', 'a2c', 'trpo', 'sac'); "
+    code = ("import sys, rlhp.agents.factory as a; assert a.ALGORITHMS == ('ppo', 'a2c', 'trpo', 'sac'); "
             "print(sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib') if m in sys.modules))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
@@ -186,7 +186,7 @@ def test_naming_the_algorithms_imports_no_learning_library():
 
 def test_hopper_trains_with_trpo_unless_a_method_or_option_says_otherwise(tmp_path):
     from rlhp.config import TrainConfig
-    from rlhp.training import plan_run
+    from rlhp.loop.plan import plan_run
 
     assert TrainConfig.for_env("Hopper-v5").algo == "trpo"  # the preset's choice
     assert TrainConfig.for_env("HalfCheetah-v5").algo == "ppo"

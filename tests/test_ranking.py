@@ -10,18 +10,18 @@ import pytest
 import torch
 
 from rlhp.config import TrainConfig
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
 from rlhp.reward.losses import preference_loss
-from rlhp.segments import Segment
-from rlhp.selection import (
+from rlhp.core.segments import Segment
+from rlhp.feedback.selection import (
     DisagreementSelector,
     candidate_groups,
     candidate_pairs,
     group_scores,
 )
-from rlhp.teachers import SIMULATED_TEACHERS, SimulatedTeacher
-from rlhp.training import train
+from rlhp.feedback.teachers import SIMULATED_TEACHERS, SimulatedTeacher
+from rlhp.loop.run import train
 
 
 def _segments(returns):

@@ -22,24 +22,24 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from rlhp import checkpoints as ckpt_module
-from rlhp.asking import Asker
-from rlhp.checkpoints import Checkpoints, RunState
-from rlhp.config import RewardFitConfig
-from rlhp.errors import RlhpError
-from rlhp.fitting import RewardFitter
-from rlhp.presets import get_preset
-from rlhp.progress import Board
-from rlhp.queries import QueryMaker
+from rlhp.loop import checkpoints as ckpt_module
+from rlhp.feedback.asking import Asker
+from rlhp.loop.checkpoints import Checkpoints, RunState
+from rlhp.reward.config import RewardFitConfig
+from rlhp.core.errors import RlhpError
+from rlhp.reward.fitting import RewardFitter
+from rlhp.envs.presets import get_preset
+from rlhp.store.notices import Notices
+from rlhp.feedback.queries import QueryMaker
 from rlhp.reward import make_reward_model
-from rlhp.reward_wrapper import LearnedRewardVecEnv
-from rlhp.rundir import RunDir
-from rlhp.schedule import LabelSchedule
-from rlhp.segments import Segment
-from rlhp.selection import make_selector
-from rlhp.status import StatusLine
+from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
+from rlhp.store.rundir import RunDir
+from rlhp.feedback.schedule import LabelSchedule
+from rlhp.core.segments import Segment
+from rlhp.feedback.selection import make_selector
+from rlhp.loop.progress_bar import ProgressBar
 from rlhp.store import Store
-from rlhp.teachers import CallableTeacher, TeacherError, make_teacher
+from rlhp.feedback.teachers import CallableTeacher, TeacherError, make_teacher
 from test_crash_safety import assert_all_gone, family, wait_for_workers
 
 DATA = Path(__file__).parent / "data"
@@ -118,7 +118,7 @@ def test_a_second_writer_on_a_run_directory_is_refused_with_the_holder(tmp_path)
         assert_all_gone(everyone + workers)
     # The kernel dropped the dead holder's lock: the run resumes.
     lock = RunDir(run_dir)
-    from rlhp.rundir import RunLock
+    from rlhp.store.rundir import RunLock
 
     with RunLock(lock):
         pass
@@ -273,7 +273,7 @@ def test_a_non_finite_fit_is_not_published_and_fitting_goes_on(tmp_path, monkeyp
         return result
 
     monkeypatch.setattr(model, "fit", diverging_fit)
-    with caplog.at_level("ERROR", logger="rlhp.fitting"):
+    with caplog.at_level("ERROR", logger="rlhp.reward.fitting"):
         assert fitter.fit_and_publish(3) is None
     assert "not finite" in caplog.text and "not published" in caplog.text
     assert store.latest_model()["version"] == 1 and fitter.rejected_fits == 1
@@ -470,7 +470,7 @@ def test_the_segment_cache_is_safe_to_share_between_threads(tmp_path):
 
 def test_progress_is_a_line_now_and_then_when_stderr_is_not_a_terminal():
     out = io.StringIO()
-    status = StatusLine(10_000, "Pendulum-v1 learned", True, log_every=0.05, stream=out)
+    status = ProgressBar(10_000, "Pendulum-v1 learned", True, log_every=0.05, stream=out)
     status.open(0)
     for step in range(0, 10_000, 1000):
         status.steps(step)
@@ -509,7 +509,7 @@ def test_a_run_logged_to_a_file_shows_progress_lines(tmp_path):
 def beating(run_dir: Path, worker: str) -> bool:
     try:
         with Store(run_dir, create=False) as store:
-            return Board(store).heartbeat(worker) is not None
+            return Notices(store).heartbeat(worker) is not None
     except RlhpError:
         return False
 

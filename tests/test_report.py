@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from rlhp.cli import main
-from rlhp.errors import RlhpError
-from rlhp.report import (
+from rlhp.core.errors import RlhpError
+from rlhp.experiments.report import (
     TABLE_COLUMNS,
     find_runs,
     intervals,

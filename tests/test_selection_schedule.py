@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from rlhp.schedule import LabelSchedule
-from rlhp.selection import (
+from rlhp.feedback.schedule import LabelSchedule
+from rlhp.feedback.selection import (
     DisagreementSelector,
     InfoGainSelector,
     RandomSelector,

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from rlhp.archive import KEPT_FILES, archive
+from rlhp.experiments.archive import KEPT_FILES, archive
 from rlhp.cli import main
-from rlhp.errors import RlhpError
-from rlhp.report import make_report
-from rlhp.sweep import Cell, load_spec, parse_spec, run_cell, run_sweep
+from rlhp.core.errors import RlhpError
+from rlhp.experiments.report import make_report
+from rlhp.experiments.sweep import Cell, load_spec, parse_spec, run_cell, run_sweep
 
 TINY_ARGS = {"sync": True, "eval-every": 1000}
 

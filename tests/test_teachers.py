@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
-from rlhp.segments import Segment
-from rlhp.teachers import CallableTeacher, SimulatedTeacher, TeacherError, make_teacher
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
+from rlhp.core.segments import Segment
+from rlhp.feedback.teachers import CallableTeacher, SimulatedTeacher, TeacherError, make_teacher
 
 
 def seg(rewards):

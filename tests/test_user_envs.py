@@ -16,9 +16,9 @@ import pytest
 import user_envs
 from rlhp.cli import main
 from rlhp.config import TrainConfig
-from rlhp.errors import RlhpError
-from rlhp.presets import get_preset
-from rlhp.training import train
+from rlhp.core.errors import RlhpError
+from rlhp.envs.presets import get_preset
+from rlhp.loop.run import train
 
 TINY = {"steps": 3000, "labels": 20, "eval_every": 1000}
 

@@ -23,16 +23,16 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import rlhp
-from rlhp.agents import hyperparameters
+from rlhp.agents.factory import hyperparameters
 from rlhp.cli import main
 from rlhp.config import TrainConfig
-from rlhp.errors import RlhpError
-from rlhp.evaluation import evaluate, random_policy
-from rlhp.presets import get_preset
+from rlhp.core.errors import RlhpError
+from rlhp.loop.evaluation import evaluate, random_policy
+from rlhp.envs.presets import get_preset
 from rlhp.reward import make_reward_model
-from rlhp.reward_wrapper import LearnedRewardVecEnv
+from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 from rlhp.store import Store
-from rlhp.training import train
+from rlhp.loop.run import train
 
 # Measured: at 4,000 steps and 20 labels r̂ was too weak for a fresh PPO to beat a random policy
 # in 16k steps (-1227 vs -1146); at 12,000 steps and 60 labels it beats it by ~400 (-738).
@@ -419,7 +419,7 @@ def test_learned_reward_gives_0_for_a_non_finite_r_hat_as_the_run_did(pendulum, 
 
 
 def test_load_reward_model_gives_one_saved_version_of_the_runs_r_hat(pendulum, tmp_path):
-    from rlhp.api import load_reward_model
+    from rlhp.readers.api import load_reward_model
 
     versions = sorted((pendulum / "models").glob("reward-v*.pt"))
     assert len(versions) >= 2
@@ -556,8 +556,8 @@ def test_the_writer_is_alive_while_it_holds_the_lock_and_a_reused_pid_is_not(tmp
     # The answer is the run's lock itself, not the pid written in it.
     import socket
 
-    from rlhp.inspection import RunStatus, _writer, format_status
-    from rlhp.rundir import RunDir, RunLock
+    from rlhp.readers.inspection import RunStatus, _writer, format_status
+    from rlhp.store.rundir import RunDir, RunLock
 
     rundir = RunDir(tmp_path / "run")
     with RunLock(rundir) as lock:
@@ -610,7 +610,7 @@ def test_a_writer_starting_while_status_asks_is_not_refused(tmp_path):
     import fcntl
     import threading
 
-    from rlhp.rundir import RunDir, RunLock
+    from rlhp.store.rundir import RunDir, RunLock
 
     rundir = RunDir(tmp_path / "run")
     rundir.root.mkdir()
@@ -632,8 +632,8 @@ def test_where_the_lock_cannot_be_asked_the_writer_is_judged_by_its_start_time(
 
     import psutil
 
-    from rlhp import inspection
-    from rlhp.inspection import _writer
+    from rlhp.readers import inspection
+    from rlhp.readers.inspection import _writer
 
     monkeypatch.setattr(inspection, "lock_held", lambda path: None)  # e.g. an unreadable lock
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from rlhp.cli import main
-from rlhp.feedback import Judgement
-from rlhp.presets import get_preset
+from rlhp.core.judgements import Judgement
+from rlhp.envs.presets import get_preset
 from rlhp.store import Store
 from rlhp.web.server import MAX_BODY_BYTES, LabelServer
 from segment_helpers import step_segment

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rlhp.feedback import Judgement
+from rlhp.core.judgements import Judgement
 from rlhp.store import Store
 from rlhp.web.server import LabelServer
 

@@ -7,19 +7,16 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from rlhp.agents import ALGORITHMS as ALGOS
-from rlhp.errors import RlhpError
-from rlhp.selection import SELECTORS
-from rlhp.teachers import CROWD_PREFIX, RANKING_TEACHERS, SIMULATED_TEACHERS, parse_crowd
+from rlhp.agents.factory import ALGORITHMS as ALGOS
+from rlhp.core.errors import RlhpError
+from rlhp.feedback.selection import SELECTORS
+from rlhp.feedback.teachers import CROWD_PREFIX, RANKING_TEACHERS, SIMULATED_TEACHERS, parse_crowd
+from rlhp.reward.config import RewardFitConfig
 
 # Each list of names lives beside what it names; these are the CLI's views of them.
 SELECTIONS = tuple(SELECTORS)
 SYNTHETIC_TEACHERS = tuple(SIMULATED_TEACHERS)
 DEVICES = ("auto", "cpu", "cuda")
-# What r̂ may see (RewardFitConfig.inputs; None: the paper's choice for the space).
-REWARD_INPUTS = ("obs", "obs+action")
-# r̂'s last layer: nothing after it (the paper) or tanh (PEBBLE's).
-REWARD_OUTPUTS = ("linear", "tanh")
 ABLATIONS = (
     "random-queries",
     "no-ensemble",
@@ -56,54 +53,6 @@ METHODS: dict[str, dict[str, Any]] = {
         "fit": {"hidden": (128, 128, 128), "output": "tanh"},
     },
 }
-
-
-@dataclass
-class RewardFitConfig:
-    """Reward fitting (paper §2.2.3 and A.1)."""
-
-    ensemble_size: int = 3
-    hidden: tuple[int, ...] = (64, 64)
-    leaky_relu_slope: float = 0.01
-    dropout: float = 0.0
-    bootstrap: bool = True
-    # Paper §2.2.3: "a fraction of 1/e of the data is held out to be used as a validation set".
-    val_fraction: float = 0.36787944117144233
-    # Paper §2.2.3: a 10% chance that the human responds uniformly at random.
-    random_answer_prob: float = 0.1
-    l2_init: float = 1e-3
-    adaptive_l2: bool = True
-    # Paper §2.2.3: keep validation loss between 1.1 and 1.5 times training loss.
-    l2_band: tuple[float, float] = (1.1, 1.5)
-    lr: float = 3e-4
-    batch_size: int = 64
-    # Pairs per forward pass within a minibatch (gradients summed over the pieces; the same
-    # step, in less memory); None: the whole minibatch at once.
-    micro_batch: int | None = None
-    epochs_per_fit: int = 30
-    # Caps one round's gradient steps, so a fit costs the same with 50 labels or 5,000.
-    max_steps_per_fit: int = 150
-    pretrain_epochs: int = 200
-    loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
-    # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
-    output: str = "linear"
-    # What r̂ sees: "obs+action" or "obs"; None: the paper's choice for the space, obs ‖ action
-    # on MuJoCo (A.1) and the frames alone on Atari (A.2) and MinAtar.
-    inputs: str | None = None
-    # With several labellers, each answer's ε is its labeller's estimated error rate
-    # (rlhp.reliability); False keeps the one ε above for everyone (--equal-labellers).
-    labeller_weights: bool = True
-
-    def validate(self) -> None:
-        """Raise RlhpError on settings that cannot work."""
-        if self.micro_batch is not None and self.micro_batch < 1:
-            raise RlhpError(f"micro_batch must be positive, got {self.micro_batch}")
-        if self.inputs is not None and self.inputs not in REWARD_INPUTS:
-            raise RlhpError(f"unknown reward inputs {self.inputs!r}; choose obs or obs+action")
-        if self.output not in REWARD_OUTPUTS:
-            raise RlhpError(f"unknown reward output {self.output!r}; choose linear or tanh")
-        if not self.hidden or min(self.hidden) < 1:
-            raise RlhpError(f"reward hidden layers must be positive widths, got {self.hidden}")
 
 
 def _at_least(option: str, value: int | None, least: int) -> None:
@@ -183,7 +132,7 @@ class TrainConfig:
     # How labels spread over the run after the first ones: "paper" (a rate ∝ c / (T + c)) or
     # "uniform" (equal batches every round, PEBBLE).
     schedule: str = "paper"
-    # Demonstrations (rlhp.demos): behaviour cloning before RL, and their clips preferred to
+    # Demonstrations (rlhp.feedback.demos): behaviour cloning before RL, and their clips preferred to
     # the initial policy's (Ibarz et al. 2018); None: none.
     demos: str | None = None
     bc_epochs: int = 20
@@ -304,7 +253,7 @@ class TrainConfig:
     def for_env(cls, env_id: str, **given: Any) -> TrainConfig:
         """A config for ``env_id``: the task's own defaults (its preset's ``run_defaults``, e.g.
         Atari's 10M steps, A2C and 5,500 labels), then the values ``given``."""
-        from rlhp.presets import PRESETS
+        from rlhp.envs.presets import PRESETS
 
         method = given.get("method") or "paper"
         if method not in METHODS:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import torch
 
-from rlhp.config import REWARD_INPUTS, RewardFitConfig
+from rlhp.reward.config import REWARD_INPUTS, RewardFitConfig
 from rlhp.reward.data import PairTarget, PreferenceData
 from rlhp.reward.features import FeatureEncoder, FrameEncoder, is_image_space
 from rlhp.reward.losses import AdaptiveL2, preference_loss
@@ -47,23 +47,26 @@ def make_reward_model(
     Raises:
         TypeError: a space the reward networks cannot take.
     """
-    torch.manual_seed(seed)  # the members' initial weights
-    net: EnsembleNetwork
-    encoder: FeatureEncoder | FrameEncoder
     if cfg.inputs is not None and cfg.inputs not in REWARD_INPUTS:
         raise ValueError(f"reward inputs must be obs or obs+action, got {cfg.inputs!r}")
-    if is_image_space(observation_space):
-        encoder = FrameEncoder(observation_space, action_space, cfg.inputs == "obs+action")
-        c, h, w = encoder.shape
-        net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)
-    else:
-        encoder = FeatureEncoder(observation_space, action_space, cfg.inputs != "obs")
-        net = EnsembleMLP(
-            cfg.ensemble_size,
-            encoder.dim,
-            tuple(cfg.hidden),
-            cfg.leaky_relu_slope,
-            cfg.dropout,
-            cfg.output,
-        )
-    return EnsembleRewardModel(net, encoder, cfg, reward_std, seed, device)
+    # The members' initial weights come from ``seed``, on a generator of their own: the global one
+    # (the policy's) is left as it was.
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        net: EnsembleNetwork
+        encoder: FeatureEncoder | FrameEncoder
+        if is_image_space(observation_space):
+            encoder = FrameEncoder(observation_space, action_space, cfg.inputs == "obs+action")
+            c, h, w = encoder.shape
+            net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)
+        else:
+            encoder = FeatureEncoder(observation_space, action_space, cfg.inputs != "obs")
+            net = EnsembleMLP(
+                cfg.ensemble_size,
+                encoder.dim,
+                tuple(cfg.hidden),
+                cfg.leaky_relu_slope,
+                cfg.dropout,
+                cfg.output,
+            )
+        return EnsembleRewardModel(net, encoder, cfg, reward_std, seed, device)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rlhp.segments import Segment
+from rlhp.core.segments import Segment
 
 # One pairwise target: (segment σ¹, segment σ², μ₁ = P[σ¹ ≻ σ²] in the answer, query id).
 # Paper §2.2.3: μ is a distribution over {1, 2}; "equal" is μ = (½, ½).
@@ -63,7 +63,7 @@ class PreferenceData:
 
     @classmethod
     def build(cls, pairs: Sequence[PairTarget], val_fraction: float) -> PreferenceData:
-        """Index pairwise targets (from :meth:`rlhp.feedback.Judgement.pairs`).
+        """Index pairwise targets (from :meth:`rlhp.core.judgements.Judgement.pairs`).
 
         Each target's train/validation assignment is a fixed function of its query id, so it
         never changes between fits or processes (no validation label ever leaks into training),

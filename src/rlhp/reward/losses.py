@@ -21,7 +21,7 @@ def preference_loss(
     ``P̂[σ¹ ≻ σ²] = (1 − ε) · σ(R̂¹ − R̂²) + ε/2`` and the loss is
     ``−(μ₁ log P̂[σ¹ ≻ σ²] + μ₂ log P̂[σ² ≻ σ¹])`` averaged over pairs (paper §2.2.3; ε = 0.1).
     Inputs may carry a leading member dimension; the mean is over everything. A judgement over
-    more than two segments enters as the pairs it orders (:meth:`rlhp.feedback.Judgement.pairs`).
+    more than two segments enters as the pairs it orders (:meth:`rlhp.core.judgements.Judgement.pairs`).
     ``random_answer_prob`` may be a tensor shaped like the returns: each target's own ε.
     """
     z = returns_left - returns_right

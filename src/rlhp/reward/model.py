@@ -22,14 +22,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from rlhp.config import RewardFitConfig
-from rlhp.durable import atomic_write_bytes
-from rlhp.errors import RlhpError
+from rlhp.core.durable import atomic_write_bytes
+from rlhp.core.errors import RlhpError
+from rlhp.core.segments import Segment
+from rlhp.reward.config import RewardFitConfig
 from rlhp.reward.data import PreferenceData
 from rlhp.reward.features import FeatureEncoder, FrameEncoder
 from rlhp.reward.losses import AdaptiveL2, backward_in_pieces, preference_loss
 from rlhp.reward.nets import EnsembleNetwork
-from rlhp.segments import Segment
 
 # Inputs larger than this many floats are evaluated in chunks (8 M floats: 32 MB). A CNN's
 # activations are several times its input (MinAtar's first layer: 7.7×), so this bounds a pass
@@ -304,7 +304,7 @@ class EnsembleRewardModel(_EnsembleState):
             return 0.5 * (F.mse_loss(rl, tl.expand_as(rl)) + F.mse_loss(rr, tr.expand_as(rr)))
         mu = torch.as_tensor(data.mu_left[idx], device=self.device)
         eps: float | torch.Tensor = self.cfg.random_answer_prob
-        if data.error_rate is not None:  # each labeller's own (rlhp.reliability)
+        if data.error_rate is not None:  # each labeller's own (rlhp.reward.reliability)
             eps = torch.as_tensor(data.error_rate[idx], device=self.device).expand_as(rl)
         return preference_loss(rl, rr, mu.expand_as(rl), eps)
 

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rlhp.config import REWARD_OUTPUTS
+from rlhp.reward.config import REWARD_OUTPUTS
 
 
 class EnsembleNetwork(nn.Module, ABC):

@@ -8,7 +8,6 @@ process a lock makes one connection safe to share between threads (the web serve
 
 from __future__ import annotations
 
-from rlhp.rundir import DB_NAME
 from rlhp.store.labels import LabelTable
 from rlhp.store.records import (
     AlreadyAnswered,
@@ -20,6 +19,7 @@ from rlhp.store.records import (
     TooLateToUndo,
     UnknownQuery,
 )
+from rlhp.store.rundir import DB_NAME
 from rlhp.store.schema import SCHEMA_VERSION
 from rlhp.store.segments import SegmentTable
 
@@ -44,7 +44,7 @@ class Store(SegmentTable, LabelTable):
     Args:
         run_dir: the run directory; the database is ``run_dir/rlhp.sqlite``.
         create: create the database if it does not exist. Opening a missing store with
-            ``create=False`` raises :class:`~rlhp.errors.RlhpError`.
+            ``create=False`` raises :class:`~rlhp.core.errors.RlhpError`.
 
     A store of schema version 1 is migrated to version 2 when it is opened (one transaction);
     a store newer than this rlhp understands is refused. The tables' methods live beside their

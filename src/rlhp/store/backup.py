@@ -8,16 +8,15 @@ checked with ``PRAGMA integrity_check`` before it is called done.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sqlite3
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rlhp.durable import fsync_dir, refuse_existing
-from rlhp.errors import RlhpError
-from rlhp.rundir import DB_NAME, RunDir
+from rlhp.core.durable import fsync_dir, refuse_existing
+from rlhp.core.errors import RlhpError
+from rlhp.store.rundir import DB_NAME, RunDir
 
 # A run keeps this many of its own backups (the newest ones).
 KEEP = 2
@@ -89,32 +88,3 @@ def scheduled_backup(run_dir: str | Path, env_steps: int, keep: int = KEEP) -> B
     for old in sorted(folder.glob("rlhp-step-*.sqlite"))[:-keep]:
         old.unlink(missing_ok=True)
     return info
-
-
-def _backup_command(args: argparse.Namespace) -> int:
-    out = args.out or str(RunDir(args.run_dir).backups / time.strftime("rlhp-%Y%m%d-%H%M%S.sqlite"))
-    info = backup_store(args.run_dir, out)
-    print(
-        f"backed up {info.labels} labels and {info.segments} segments to {info.path} "
-        f"({info.bytes / 2**20:.1f} MiB, {info.seconds:.1f} s); to use it: copy it to "
-        f"RUN_DIR/{DB_NAME} of a run directory"
-    )
-    return 0
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``rlhp backup`` to the CLI."""
-    p = subparsers.add_parser(
-        "backup",
-        help="a consistent copy of a run's store, also while the run writes to it",
-        description=(
-            "Copy RUN_DIR's store (labels, segments, queries, reward-model versions) with "
-            "SQLite's online backup: what a plain copy of rlhp.sqlite would miss from its "
-            "write-ahead log is included, and the run may go on writing meanwhile."
-        ),
-    )
-    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
-    p.add_argument(
-        "--out", default=None, help="the copy (default RUN_DIR/backups/rlhp-DATE-TIME.sqlite)"
-    )
-    p.set_defaults(func=_backup_command)

@@ -10,10 +10,10 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
-from rlhp.rundir import DB_NAME
-from rlhp.segments import Segment
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
+from rlhp.core.segments import Segment
+from rlhp.store.rundir import DB_NAME
 from rlhp.store.schema import _INDEXES, _TABLES, SCHEMA_VERSION
 
 

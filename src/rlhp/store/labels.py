@@ -6,7 +6,7 @@ import json
 import sqlite3
 import time
 
-from rlhp.feedback import Judgement
+from rlhp.core.judgements import Judgement
 from rlhp.store.queries import QueryTable
 from rlhp.store.records import (
     AlreadyAnswered,
@@ -43,7 +43,7 @@ class LabelTable(QueryTable):
         """
         if not isinstance(judgement, Judgement):
             raise TypeError(
-                f"a label's judgement is a rlhp.feedback.Judgement, got {type(judgement).__name__}"
+                f"a label's judgement is a rlhp.core.judgements.Judgement, got {type(judgement).__name__}"
                 " (Judgement.from_answer turns a two-clip answer into one)"
             )
         now = time.time()

@@ -27,7 +27,7 @@ class QueryTable(StoreBase):
 
         Args:
             groups: for each query, the ids of the segments it shows (2 or more), in the order
-                they are shown; a :class:`~rlhp.feedback.Judgement` of it refers to positions in
+                they are shown; a :class:`~rlhp.core.judgements.Judgement` of it refers to positions in
                 this order.
             scores: the selector's score of each query, or ``None``.
             selector: the selector's name.

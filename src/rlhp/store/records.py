@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rlhp.errors import RlhpError
-from rlhp.feedback import Judgement
-from rlhp.segments import frames_view, stacked_frames
+from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import Judgement
+from rlhp.core.segments import frames_view, stacked_frames
 
 
 def _pack(array: np.ndarray | None) -> bytes | None:
@@ -18,7 +18,7 @@ def _pack(array: np.ndarray | None) -> bytes | None:
 
     Integer and boolean arrays (frames) are stored compressed, ``z;dtype;shape;stack;`` then
     zlib's bytes, and frame-stacked observations as their distinct frames only
-    (:func:`rlhp.segments.stacked_frames`; ``stack`` is the number stacked, 0 for none). Floats
+    (:func:`rlhp.core.segments.stacked_frames`; ``stack`` is the number stacked, 0 for none). Floats
     stay raw (MuJoCo's observations gain little from compression and are read back often).
     """
     if array is None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 SCHEMA_VERSION = 2
 
 # Version 2: a query shows 2..K segments (``query_segments``, one row per position) and a label
-# keeps the teacher's :class:`~rlhp.feedback.Judgement` as JSON (``tiers``). Version 1 had a
+# keeps the teacher's :class:`~rlhp.core.judgements.Judgement` as JSON (``tiers``). Version 1 had a
 # ``left_id``/``right_id`` pair per query and one of four answers per label; opening a version-1
 # store migrates it (:meth:`Store._migrate_1_to_2`).
 _TABLES = {

@@ -9,7 +9,7 @@ import time
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from rlhp.segments import Segment
+from rlhp.core.segments import Segment
 from rlhp.store.base import StoreBase
 from rlhp.store.records import _array, _pack, _rowid, _unpack
 

@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import json
 import logging
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from pathlib import Path
+from typing import Annotated, Any, Literal, Protocol
 
 from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
@@ -32,19 +33,39 @@ from starlette.datastructures import Headers, QueryParams
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from rlhp.feedback import TWO_CLIP_ANSWERS, Judgement
+from rlhp.core.judgements import TWO_CLIP_ANSWERS, Judgement
 from rlhp.store import (
     AlreadyAnswered,
     InvalidJudgement,
     LabelRejected,
     NotLeased,
+    Store,
     TooLateToUndo,
     UnknownQuery,
 )
-from rlhp.web.invitations import admitted
+from rlhp.web.clips import ClipRenderer
+from rlhp.web.invitations import Invitations, admitted
 
-if TYPE_CHECKING:
-    from rlhp.web.server import LabelServer
+
+class LabelServer(Protocol):
+    """What the app needs of the server it answers for (:class:`rlhp.web.server.LabelServer`)."""
+
+    store: Store
+    token: str
+    invitations: Invitations
+    lease_seconds: float
+    static_dir: Path
+    renderer: ClipRenderer
+
+    def next_query(self, labeller: str, render: bool = True) -> dict[str, Any] | None | bool: ...
+
+    def status(self, labeller: str | None = None) -> dict[str, Any]: ...
+
+    def wake(self) -> None: ...
+
+    @property
+    def cookie_name(self) -> str: ...
+
 
 log = logging.getLogger(__name__)
 

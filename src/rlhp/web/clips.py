@@ -25,8 +25,6 @@ import math
 import os
 import queue
 import re
-import subprocess
-import sys
 import threading
 from concurrent.futures import Future
 from dataclasses import asdict, dataclass
@@ -36,7 +34,8 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from rlhp.segments import Segment
+from rlhp.core.segments import Segment
+from rlhp.envs.rendering import choose_gl_backend
 
 log = logging.getLogger(__name__)
 
@@ -56,8 +55,6 @@ CLIP_FILE_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json)")
 PRIORITY_NOW = 0
 PRIORITY_AHEAD = 1
 PRIORITY_POLICY = 2
-
-_GL_PROBE = "import sys, mujoco\nctx = mujoco.GLContext(16, 16)\nctx.make_current()\nctx.free()\n"
 
 
 @dataclass(frozen=True)
@@ -90,32 +87,6 @@ class Clip:
         data = asdict(self)
         data["url"] = f"/clips/{self.name}"
         return data
-
-
-def choose_gl_backend() -> str | None:
-    """Pick a headless OpenGL backend for MuJoCo and put it in ``MUJOCO_GL``.
-
-    An explicit ``MUJOCO_GL`` is respected. Otherwise EGL is tried, then OSMesa, each in a short
-    child process (PyOpenGL fixes its platform at first import, so a failed try in this process
-    could not be undone). Returns the backend, or ``None`` if neither works.
-    """
-    chosen = os.environ.get("MUJOCO_GL")
-    if chosen:
-        return chosen
-    for backend in ("egl", "osmesa"):
-        env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
-        try:
-            probe = subprocess.run(
-                [sys.executable, "-c", _GL_PROBE], env=env, capture_output=True, timeout=60
-            )
-        except (OSError, subprocess.TimeoutExpired):
-            continue
-        if probe.returncode == 0:
-            os.environ["MUJOCO_GL"] = backend
-            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
-            return backend
-    log.warning("no headless OpenGL (EGL or OSMesa) found; MuJoCo clips will be plots")
-    return None
 
 
 def clip_fps(n_frames: int, n_steps: int, dt: float | None) -> float:
@@ -157,7 +128,7 @@ def pixel_frames(obs: np.ndarray) -> list[np.ndarray] | None:
     * ``(L, S, H, W)`` channel-first stacks (Atari's 4 stacked grayscale frames) show the newest
       frame, ``[:, -1]``;
     * ``(L, C, H, W)`` grids of 0/1 (MinAtar: one channel per kind of object) show each kind in
-      its own colour (:func:`rlhp.pixels.frame_rgb`).
+      its own colour (:func:`rlhp.envs.pixels.frame_rgb`).
 
     Frames are enlarged by whole pixels (nearest neighbour) to at least :data:`MIN_PIXEL_SIZE`,
     so an 84×84 Atari frame or a 10×10 MinAtar grid is big enough to judge.
@@ -173,7 +144,7 @@ def pixel_frames(obs: np.ndarray) -> list[np.ndarray] | None:
     elif obs.shape[-1] == 3:
         frames = [np.asarray(o) for o in obs]
     elif int(obs.max(initial=0)) <= 1:  # channel-first 0/1 grids (MinAtar)
-        from rlhp.pixels import frame_rgb
+        from rlhp.envs.pixels import frame_rgb
 
         frames = [frame_rgb(o) for o in obs]
     else:  # a channel-first stack (Atari): the newest frame
@@ -401,7 +372,7 @@ class ClipRenderer:
         return self._env
 
     def _make_env(self) -> Any:
-        from rlhp.presets import get_preset
+        from rlhp.envs.presets import get_preset
 
         choose_gl_backend()
         assert self.env_id is not None  # _state_env asks only when it is known
@@ -425,7 +396,7 @@ class ClipRenderer:
         if segment.states is not None:
             env = self._state_env()
             if env is not None:
-                from rlhp.envs import set_physics_state
+                from rlhp.envs.wrappers import set_physics_state
 
                 try:
                     frames = []

@@ -37,10 +37,10 @@ from urllib.parse import quote
 
 import uvicorn
 
-from rlhp.errors import RlhpError
-from rlhp.inspection import labeller_table
-from rlhp.progress import Board
+from rlhp.core.errors import RlhpError
+from rlhp.reward.reliability import labeller_table
 from rlhp.store import Query, Store
+from rlhp.store.notices import Notices
 from rlhp.web.app import MAX_BODY_BYTES, build_app
 from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
 from rlhp.web.invitations import Invitations
@@ -112,7 +112,7 @@ class LabelServer:
             raise RlhpError("the token must be 8–256 characters of A–Z, a–z, 0–9, _ - . ~")
         self.run_dir = Path(run_dir)
         self.store = Store(self.run_dir, create=False)
-        self.board = Board(self.store)
+        self.notices = Notices(self.store)
         self.token = token or secrets.token_urlsafe(24)
         self.lease_seconds = float(lease_seconds)
         self.render_ahead = int(render_ahead)
@@ -200,7 +200,7 @@ class LabelServer:
     # -- clips --------------------------------------------------------------------------------
 
     def _env_id(self) -> str | None:
-        info = self.board.info()
+        info = self.notices.info()
         return info.env_id if info else None
 
     def _refresh_env_id(self) -> None:
@@ -266,14 +266,14 @@ class LabelServer:
         """Progress of the run as the page shows it."""
         model = self.store.latest_model()
         clip = self._policy_clip
-        info = self.board.info()
+        info = self.notices.info()
         return {
             "env_id": info.env_id if info else None,
             "labels": self.store.count_labels(),
             "your_labels": None if labeller is None else self.store.count_labels_by(labeller),
-            "labels_due": self.board.labels_due(),
+            "labels_due": self.notices.labels_due(),
             "labels_budget": info.labels_budget if info else None,
-            "env_steps": self.board.policy().env_steps,
+            "env_steps": self.notices.policy().env_steps,
             "pending_queries": self.store.count_queries("pending"),
             "active_leases": self.store.count_live_leases(),
             "reward_model": _model_status(model),
@@ -397,7 +397,7 @@ def page_instructions(run_dir: Path, env_id: str | None) -> str:
         with open(custom, encoding="utf-8", errors="replace") as f:
             return f.read(MAX_INSTRUCTIONS_BYTES).strip()
     if env_id:
-        from rlhp.presets import get_preset
+        from rlhp.envs.presets import get_preset
 
         try:
             return get_preset(env_id).instructions

@@ -1,0 +1,44 @@
+"""``rlhp label RUN_DIR``: serve the labelling page of an existing run."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``label`` subcommand."""
+    p = subparsers.add_parser(
+        "label",
+        help="serve the labelling page of a run (compare clips, give judgements)",
+        description=(
+            "Serve the web page on which people compare (or rank) clips of RUN_DIR's agent. "
+            "Open the printed URL (it carries the access token) in a browser."
+        ),
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (0.0.0.0: all)")
+    p.add_argument("--port", type=int, default=8000, help="port to bind (0: any free)")
+    p.add_argument("--token", default=None, help="access token (default: a new random one)")
+    p.add_argument(
+        "--lease-seconds", type=float, default=120.0,
+        help="how long a pair stays with one labeller before it returns to the pool",
+    )  # fmt: skip
+    p.add_argument(
+        "--status", action="store_true",
+        help="print the run's labelling status (labels, each labeller's count, agreement and "
+        "estimated reliability) and exit, as `rlhp status RUN_DIR` does",
+    )  # fmt: skip
+    p.set_defaults(func=_label)
+
+
+def _label(args: argparse.Namespace) -> int:
+    if args.status:
+        from rlhp.readers.inspection import format_status, run_status
+
+        print(format_status(run_status(args.run_dir)))
+        return 0
+    from rlhp.web.server import serve
+
+    serve(args.run_dir, host=args.host, port=args.port, token=args.token,
+          lease_seconds=args.lease_seconds)  # fmt: skip
+    return 0

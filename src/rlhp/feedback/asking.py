@@ -1,0 +1,63 @@
+"""The asking step (paper §2.2.4), one for both modes.
+
+``--sync`` calls it once a round, between the policy's rollouts; the labeller worker calls it in
+its loop. Either way it turns the label schedule into queries over the recent segments, chosen
+by the selector from the newest reward model, and has a synthetic or scripted teacher answer
+them (people answer through the web page instead).
+"""
+
+from __future__ import annotations
+
+from rlhp.feedback.queries import QueryMaker, answer_pending
+from rlhp.feedback.schedule import LabelSchedule
+from rlhp.feedback.teachers import Crowd, Teacher
+from rlhp.reward import RewardModel
+from rlhp.store import Store
+
+
+class Asker:
+    """Asks for the labels the schedule wants by now.
+
+    Args:
+        store: the run's store.
+        maker: chooses and records queries.
+        schedule: labels due by env step.
+        labels_budget: the whole budget (due once the policy is done).
+        pool_size: recent segments kept for queries; older unused ones are pruned.
+        teacher: answers at once; ``None`` for people on the web page.
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        maker: QueryMaker,
+        schedule: LabelSchedule,
+        labels_budget: int,
+        pool_size: int,
+        teacher: Teacher | Crowd | None,
+    ) -> None:
+        self.store = store
+        self.maker = maker
+        self.schedule = schedule
+        self.labels_budget = labels_budget
+        self.pool_size = pool_size
+        self.teacher = teacher
+
+    def due(self, env_step: int, final: bool = False) -> int:
+        """Labels that should have been asked for by ``env_step`` (all of them when final)."""
+        return self.labels_budget if final else self.schedule.due(env_step)
+
+    def step(
+        self, env_step: int, model: RewardModel | None, final: bool = False, min_batch: int = 1
+    ) -> int:
+        """Ask what is due (when at least ``min_batch`` queries are missing), have the teacher
+        answer, and return how many labels are due."""
+        due = self.due(env_step, final)
+        missing = due - self.store.count_queries()
+        if missing >= max(1, min_batch):
+            self.maker.make_queries(missing, model, env_step)
+            # Pruning keeps the newest pool_size segments, which are all the pool ever reads.
+            self.store.prune_segments(keep_recent=self.pool_size)
+        if self.teacher is not None:
+            answer_pending(self.store, self.teacher)
+        return due

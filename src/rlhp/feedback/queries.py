@@ -1,0 +1,93 @@
+"""Asking: choose pairs from the recent segments and put them to the teacher (paper §2.2.4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rlhp.feedback.selection import (
+    RandomSelector,
+    Selector,
+    candidate_groups,
+    group_scores,
+    member_preferences,
+    select,
+)
+from rlhp.feedback.teachers import Crowd, Teacher
+from rlhp.reward import RewardModel
+from rlhp.store import Store
+
+
+class QueryMaker:
+    """Draws ``candidate_factor`` × more candidate pairs than asked and keeps the best.
+
+    Args:
+        store: the run's store (the recent-segment pool and where queries are recorded).
+        selector: scores candidates (disagreement, info gain, random).
+        candidate_factor: candidates per query asked (paper: ~10×).
+        pool_size: how many of the most recent segments pairs are drawn from.
+        rng: the query maker's own random generator.
+        clips_per_query: segments per query; above 2 the teacher ranks them, and candidates
+            are scored by their pairs' mean disagreement.
+        answers_per_query: answers each query wants (from different labellers).
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        selector: Selector,
+        candidate_factor: int,
+        pool_size: int,
+        rng: np.random.Generator,
+        clips_per_query: int = 2,
+        answers_per_query: int = 1,
+    ) -> None:
+        self.store = store
+        self.clips_per_query = clips_per_query
+        self.answers_per_query = answers_per_query
+        self.selector = selector
+        self.candidate_factor = candidate_factor
+        self.pool_size = pool_size
+        self.rng = rng
+
+    def make_queries(self, n: int, model: RewardModel | None, env_step: int) -> list[int]:
+        """Record up to ``n`` new queries; returns their ids."""
+        if n <= 0:
+            return []
+        pool = self.store.recent_segments(self.pool_size)
+        k = self.clips_per_query
+        candidates = candidate_groups(len(pool), n * self.candidate_factor, k, self.rng)
+        if len(candidates) == 0:
+            return []
+        selector = self.selector
+        member_returns = None
+        if selector.needs_ensemble and model is not None and model.fits > 0:
+            member_returns = model.member_returns(pool)
+        elif selector.needs_ensemble:
+            # No fitted ensemble yet (the first labels, from the random policy): ask at random.
+            selector = RandomSelector()
+        if k == 2:  # the paper's pairs, exactly as before rankings existed
+            p_left = (
+                None if member_returns is None else member_preferences(member_returns, candidates)
+            )
+            chosen, scores = select(selector, candidates, p_left, n, self.rng)
+        else:
+            all_scores = group_scores(selector, candidates, member_returns, self.rng)
+            chosen = np.argsort(-all_scores, kind="stable")[:n]
+            scores = all_scores[chosen]
+        groups = [tuple(pool[i].id for i in group) for group in candidates[chosen]]
+        return self.store.add_queries(
+            groups, scores, selector.name, env_step, self.answers_per_query
+        )
+
+
+def answer_pending(store: Store, teacher: Teacher | Crowd) -> int:
+    """Let a synthetic or scripted teacher (or a crowd of them) answer every pending query;
+    returns how many queries were answered."""
+    n = 0
+    for q in store.pending_queries():
+        segments = store.get_segments(q.segment_ids)
+        who = teacher.answerers(q.id, q.answers_wanted) if isinstance(teacher, Crowd) else [teacher]
+        for member in who:
+            store.add_label(q.id, member.judge(segments), member.name)
+        n += 1
+    return n

@@ -1,0 +1,97 @@
+"""Evaluation on the true reward, which is never used to train a learned-reward agent."""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from rlhp.core.rng import seeded_draws
+from rlhp.envs.presets import EnvPreset
+from rlhp.store.rundir import RunDir
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> np.ndarray:
+    """True returns of ``n_episodes`` fixed-horizon episodes, run side by side.
+
+    Where the env plays on after a game over (:class:`rlhp.envs.pixels.ContinuousPlay`, Atari and
+    MinAtar), an episode's return is its first game's score (within the horizon).
+
+    Args:
+        preset: builds the env (fixed horizon, so every episode lasts ``preset.horizon`` steps).
+        policy: maps a batch of raw observations ``(n, ...)`` to a batch of actions.
+        n_episodes: episodes (one env each).
+        seed: seeds the episodes' initial states and a sampling policy's draws
+            (:func:`seeded_draws`).
+    """
+    venv = DummyVecEnv([preset.make_env for _ in range(n_episodes)])
+    try:
+        with seeded_draws(seed):
+            return _play(venv, policy, preset.horizon, seed)
+    finally:
+        venv.close()
+
+
+def _play(venv: DummyVecEnv, policy: Policy, horizon: int, seed: int) -> np.ndarray:
+    venv.seed(seed)
+    obs: Any = venv.reset()
+    returns = np.zeros(venv.num_envs)
+    playing = np.ones(venv.num_envs, dtype=bool)
+    for _ in range(horizon):
+        obs, _, dones, infos = venv.step(policy(obs))
+        returns += playing * np.array([info["true_reward"] for info in infos])
+        playing &= ~np.array([bool(info.get("game_over")) for info in infos])
+        if dones.all() or not playing.any():
+            break
+    return returns
+
+
+def random_policy(preset: EnvPreset, seed: int) -> Policy:
+    space = preset.make_env().action_space
+    space.seed(seed)
+    return lambda obs: np.stack([space.sample() for _ in range(len(obs))])
+
+
+EVAL_FIELDS = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]
+
+
+class EvalLog:
+    """The learning curve: ``evaluations.csv`` (and the same rows in ``progress.jsonl``)."""
+
+    def __init__(self, rundir: RunDir) -> None:
+        self.csv = rundir.evaluations
+        self.jsonl = rundir.progress
+
+    def append(self, row: dict[str, float | int]) -> None:
+        new = not self.csv.exists()
+        with open(self.csv, "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        with open(self.jsonl, "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+
+    def reset(self) -> None:
+        for path in (self.csv, self.jsonl):
+            path.unlink(missing_ok=True)
+
+    def drop_after(self, env_steps: int) -> int | None:
+        """Drop rows logged after ``env_steps`` (they belong to a policy that no longer
+        exists, after a resume from an earlier checkpoint); returns how many rows remain
+        (``None`` if there is no curve yet)."""
+        if not self.csv.exists():
+            return None
+        with open(self.csv, newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if int(r["env_steps"]) <= env_steps]
+        with open(self.csv, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        return len(rows)

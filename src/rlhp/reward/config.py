@@ -1,0 +1,60 @@
+"""How the reward model is fitted (paper §2.2.3 and A.1): the settings of :mod:`rlhp.reward`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rlhp.core.errors import RlhpError
+
+# What r̂ may see (RewardFitConfig.inputs; None: the paper's choice for the space).
+REWARD_INPUTS = ("obs", "obs+action")
+# r̂'s last layer: nothing after it (the paper) or tanh (PEBBLE's).
+REWARD_OUTPUTS = ("linear", "tanh")
+
+
+@dataclass
+class RewardFitConfig:
+    """Reward fitting (paper §2.2.3 and A.1)."""
+
+    ensemble_size: int = 3
+    hidden: tuple[int, ...] = (64, 64)
+    leaky_relu_slope: float = 0.01
+    dropout: float = 0.0
+    bootstrap: bool = True
+    # Paper §2.2.3: "a fraction of 1/e of the data is held out to be used as a validation set".
+    val_fraction: float = 0.36787944117144233
+    # Paper §2.2.3: a 10% chance that the human responds uniformly at random.
+    random_answer_prob: float = 0.1
+    l2_init: float = 1e-3
+    adaptive_l2: bool = True
+    # Paper §2.2.3: keep validation loss between 1.1 and 1.5 times training loss.
+    l2_band: tuple[float, float] = (1.1, 1.5)
+    lr: float = 3e-4
+    batch_size: int = 64
+    # Pairs per forward pass within a minibatch (gradients summed over the pieces; the same
+    # step, in less memory); None: the whole minibatch at once.
+    micro_batch: int | None = None
+    epochs_per_fit: int = 30
+    # Caps one round's gradient steps, so a fit costs the same with 50 labels or 5,000.
+    max_steps_per_fit: int = 150
+    pretrain_epochs: int = 200
+    loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
+    # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
+    output: str = "linear"
+    # What r̂ sees: "obs+action" or "obs"; None: the paper's choice for the space, obs ‖ action
+    # on MuJoCo (A.1) and the frames alone on Atari (A.2) and MinAtar.
+    inputs: str | None = None
+    # With several labellers, each answer's ε is its labeller's estimated error rate
+    # (rlhp.reward.reliability); False keeps the one ε above for everyone (--equal-labellers).
+    labeller_weights: bool = True
+
+    def validate(self) -> None:
+        """Raise RlhpError on settings that cannot work."""
+        if self.micro_batch is not None and self.micro_batch < 1:
+            raise RlhpError(f"micro_batch must be positive, got {self.micro_batch}")
+        if self.inputs is not None and self.inputs not in REWARD_INPUTS:
+            raise RlhpError(f"unknown reward inputs {self.inputs!r}; choose obs or obs+action")
+        if self.output not in REWARD_OUTPUTS:
+            raise RlhpError(f"unknown reward output {self.output!r}; choose linear or tanh")
+        if not self.hidden or min(self.hidden) < 1:
+            raise RlhpError(f"reward hidden layers must be positive widths, got {self.hidden}")

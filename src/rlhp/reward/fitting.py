@@ -1,0 +1,230 @@
+"""Fitting: the reward ensemble learns from the store's labels; each fit is a new version."""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+
+from rlhp.core.judgements import DEMO_LABELLER, DEMO_QUERY_BASE
+from rlhp.core.rng import FIT_STREAM, stream
+from rlhp.core.segments import Segment
+from rlhp.reward import PairTarget, PreferenceData, RewardModel
+from rlhp.reward.reliability import LabellerReliability, labeller_reliability
+from rlhp.store import Store
+
+log = logging.getLogger(__name__)
+
+# Held-out answers each labeller needs before error rates are estimated on held-out answers only.
+MIN_HELD_OUT_ANSWERS = 10
+
+
+class RewardFitter:
+    """Fits ``model`` on every usable label in ``store`` and publishes versions.
+
+    Args:
+        store: the run's store.
+        model: the ensemble being fitted (owned by whoever runs the fitting).
+        models_dir: where version snapshots are written (``reward-vNNNNN.pt``).
+        val_fraction: held-out share of labels (paper: 1/e).
+        window: fit on the most recent this many labels only (Atari, A.2: 3,000); ``None``
+            keeps every label. Older labels' segments are let go, so memory stays bounded.
+        norm_segments: recent segments whose steps set each member's normalisation.
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        model: RewardModel,
+        models_dir: Path,
+        val_fraction: float,
+        window: int | None = None,
+        norm_segments: int = 500,
+        base_error_rate: float = 0.1,
+        labeller_weights: bool = True,
+        demo_segments: list[Segment] | None = None,
+        demo_pairs: int = 0,
+        seed: int = 0,
+    ) -> None:
+        self.store = store
+        self.model = model
+        self.models_dir = Path(models_dir)
+        self.val_fraction = val_fraction
+        self.window = window
+        self.norm_segments = norm_segments
+        # The paper's ε for every answer; with several labellers, the prior mean of each one's.
+        self.base_error_rate = base_error_rate
+        # False: the error rates are estimated and shown, but every answer keeps the base ε.
+        self.labeller_weights = labeller_weights
+        self._pairs: list[PairTarget] = []
+        self._pair_label: list[int] = []  # for each pair, the index of its label (0, 1, ...)
+        self._n_labels = 0  # labels read, incomparable ones included (not pairs expanded)
+        self._labelled_ids: set[int] = set()  # every segment a label was given on
+        self._last_label = 0
+        self._removed_seen = 0  # the store's count of labels taken back (undo), as last read
+        self.rejected_fits = 0  # fits not published because their loss or weights were not finite
+        # Demonstrations (Ibarz et al. 2018): their clips, preferred to the initial policy's in
+        # ``demo_pairs`` pairs drawn once the first queries exist (rlhp.feedback.demos).
+        self.demo_segments = demo_segments or []
+        self.demo_pairs = demo_pairs
+        self._demo_targets: list[PairTarget] = []
+        self._seed = seed
+        # With several labellers: each one's standing after the last fit, and error rates.
+        self.reliability: list[LabellerReliability] = []
+        self.error_rates: dict[str, float] = {}
+
+    def dataset(self) -> PreferenceData | None:
+        """All labels so far, or the most recent ``window`` (new ones are read incrementally);
+        ``None`` if none is usable."""
+        removed = self.store.get_meta("labels_removed", 0)
+        if removed != self._removed_seen:  # an undo took a label back: read them all again
+            self._removed_seen = removed
+            self._pairs.clear()
+            self._pair_label.clear()
+            self._labelled_ids.clear()
+            self._n_labels = 0
+            self._last_label = 0
+        new = self.store.labels(after_id=self._last_label)
+        if new:
+            segs = self.store.get_segments([i for lab in new for i in lab.segment_ids])
+            start = 0
+            for lab in new:
+                shown = segs[start : start + len(lab.segment_ids)]
+                start += len(shown)
+                self._labelled_ids.update(lab.segment_ids)
+                # Each label enters as the pairs it orders, (σ_i, σ_j, μ_i) for i < j (paper
+                # §2.2.3); "incomparable" orders none. A two-clip label is one (left, right, μ).
+                for i, j, mu in lab.judgement.pairs():
+                    self._pairs.append((shown[i], shown[j], mu, lab.query_id, lab.labeller))
+                    self._pair_label.append(self._n_labels)
+                self._n_labels += 1
+            self._last_label = new[-1].id
+            if self.window is not None:
+                first = self._n_labels - self.window
+                keep = next(
+                    (n for n, lab_i in enumerate(self._pair_label) if lab_i >= first),
+                    len(self._pair_label),
+                )
+                del self._pairs[:keep], self._pair_label[:keep]
+        if self.demo_segments and not self._demo_targets:
+            self._demo_targets = self._demonstration_pairs()
+        try:
+            return PreferenceData.build(self._pairs + self._demo_targets, self.val_fraction)
+        except ValueError:
+            return None
+
+    @property
+    def n_labels(self) -> int:
+        return self._n_labels
+
+    def has_new_labels(self) -> bool:
+        """Whether the store holds labels this fitter has not fitted on yet."""
+        return self.n_labels < self.store.count_labels()
+
+    def _demonstration_pairs(self) -> list[PairTarget]:
+        """Demonstration clips preferred to clips of the initial policy: those its first queries
+        showed (the same in every process that fits; they are never pruned)."""
+        rows = self.store._read(
+            "SELECT DISTINCT s.segment_id FROM query_segments s JOIN queries q "
+            "ON q.id = s.query_id WHERE q.env_step = (SELECT MIN(env_step) FROM queries)"
+        )
+        initial = self.store.get_segments(sorted(int(r["segment_id"]) for r in rows))
+        if not initial:
+            return []
+        rng = stream(self._seed, FIT_STREAM)
+        demo = rng.integers(len(self.demo_segments), size=self.demo_pairs)
+        other = rng.integers(len(initial), size=self.demo_pairs)
+        return [
+            (self.demo_segments[d], initial[o], 1.0, DEMO_QUERY_BASE + k, DEMO_LABELLER)
+            for k, (d, o) in enumerate(zip(demo, other, strict=True))
+        ]
+
+    def _estimate_reliability(self, data: PreferenceData) -> None:
+        """Each labeller's error rate against the model just fitted (:mod:`rlhp.reward.reliability`)."""
+        assert data.labeller is not None
+        idx = _decided(data)
+        if DEMO_LABELLER in data.labellers:  # auto-labels: not a person to rate
+            idx = idx[data.labeller[idx] != data.labellers.index(DEMO_LABELLER)]
+        # Judged on answers the model was not fitted on, where every labeller has enough: on
+        # its own training answers the model has learned part of a random labeller's noise.
+        held_out = idx[data.is_val[idx]]
+        per_labeller = np.bincount(data.labeller[held_out], minlength=len(data.labellers))
+        if per_labeller.min() >= MIN_HELD_OUT_ANSWERS:
+            idx = held_out
+        p_left = self.model.left_probabilities(data, idx)
+        p_answer = np.where(data.mu_left[idx] > 0.5, p_left, 1.0 - p_left)
+        self.reliability = labeller_reliability(
+            data.labellers, p_answer, data.labeller[idx], self.base_error_rate
+        )
+        self.error_rates = {r.labeller: r.error_rate for r in self.reliability}
+
+    def labelled_segment_ids(self) -> set[int]:
+        return set(self._labelled_ids)
+
+    def fit_and_publish(self, epochs: int, max_steps: int | None = None) -> dict | None:
+        """One fit, the normalisation refreshed on recent behaviour, and a new version.
+
+        A fit whose training loss or weights are not finite (a NaN in a segment, a diverged
+        step) is not published: it is logged, the model is put back as it was before the fit
+        and the previous version stays the newest. Returns ``None`` when nothing is published.
+        """
+        data = self.dataset()
+        if data is None:
+            return None
+        several = len(set(data.labellers) - {DEMO_LABELLER}) > 1
+        if several and self.error_rates and self.labeller_weights:  # ε from the previous fit
+            base = self.base_error_rate
+            rates = np.array([self.error_rates.get(n, base) for n in data.labellers])
+            data.error_rate = rates[data.labeller].astype(np.float32)
+        before = copy.deepcopy(self.model.state())
+        result = self.model.fit(data, epochs, max_steps)
+        recent = self.store.recent_segments(self.norm_segments)
+        if recent:
+            self.model.update_normalization(
+                np.concatenate([s.obs for s in recent]), np.concatenate([s.actions for s in recent])
+            )
+        if not (math.isfinite(result.train_loss) and self.model.is_finite()):
+            self.model.load_state(before)
+            self.rejected_fits += 1
+            log.error(
+                "reward fit on %d labels is not finite (train loss %s); not published, the "
+                "previous version is kept",
+                self.n_labels,
+                result.train_loss,
+            )
+            return None
+        if several:
+            self._estimate_reliability(data)
+        metrics: dict[str, float] = {
+            "train_loss": result.train_loss,
+            "val_loss": result.val_loss,
+            "val_accuracy": result.val_accuracy,
+            "l2": result.l2,
+            "n_train": result.n_train,
+            "n_val": result.n_val,
+        }
+        path = self.models_dir / f"reward-v{self.model.fits:05d}.pt"
+        self.model.save(path)
+        stored: dict[str, object] = dict(metrics)
+        if several:  # who gave the labels, and how far each is trusted (the page shows it)
+            stored["labellers"] = [r.to_json() for r in self.reliability]
+        version = self.store.add_model_version(str(path.name), self.n_labels, stored)
+        return {"version": version, **metrics}
+
+
+def _decided(data: PreferenceData) -> np.ndarray:
+    return np.flatnonzero(data.mu_left != 0.5)
+
+
+def reward_true_correlation(model: RewardModel, segments: list[Segment]) -> float:
+    """Pearson correlation of predicted and true segment returns (NaN if undefined)."""
+    if len(segments) < 3:
+        return float("nan")
+    pred = model.predicted_returns(segments)
+    true = np.array([s.true_return for s in segments])
+    if pred.std() == 0 or true.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(pred, true)[0, 1])
