@@ -28,9 +28,5 @@ if [ "$want" = "test" ]; then
 else
   pip install -q -e .
 fi
-# rl-baselines3-zoo's tuned hyperparameters for envs without a preset (read by rlhp.envs.zoo): only its
-# data files are needed, so none of its own dependencies. Last, so that no later pip
-# install reports its missing ones.
-pip install -q --no-deps "rl_zoo3>=2.3,<3"
 # MinAtar's games (rlhp.envs.pixels): its game logic only, not its plotting dependencies.
 pip install -q --no-deps "minatar==1.0.15"

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from rlhp.config import ABLATIONS, TrainConfig
-from rlhp.store import Store
 from rlhp.loop.run import train
+from rlhp.store import Store
 
 STEPS, LABELS = 1_500, 16
 
@@ -140,16 +140,15 @@ def test_the_reward_changes_only_between_rollouts(tmp_path):
 def test_r_hat_for_a_whole_rollout_at_once_is_r_hat_step_by_step(algo):
     """The per-rollout pass gives the rollout buffer the rewards, returns and advantages the
     per-step one does, SB3's bootstrap at Pendulum's 200-step time limit included."""
-    from types import SimpleNamespace
 
     from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rlhp.loop.callbacks import RolloutReward
-    from rlhp.reward.config import RewardFitConfig
     from rlhp.envs.presets import get_preset
-    from rlhp.reward import make_reward_model
     from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
+    from rlhp.loop.callbacks import RolloutReward
+    from rlhp.reward import make_reward_model
+    from rlhp.reward.config import RewardFitConfig
 
     preset = get_preset("Pendulum-v1")
     probe = preset.make_env()
@@ -168,8 +167,7 @@ def test_r_hat_for_a_whole_rollout_at_once_is_r_hat_step_by_step(algo):
         venv = LearnedRewardVecEnv(DummyVecEnv([preset.make_env] * 2), counted.predict, 25)
         kind, n_steps = (PPO, 256) if algo == "ppo" else (A2C, 210)
         agent = kind("MlpPolicy", venv, n_steps=n_steps, seed=0, device="cpu")
-        run = SimpleNamespace(reward_env=venv, model=counted, train_env=venv)
-        callback = RolloutReward(run) if per_rollout else None  # type: ignore[arg-type]
+        callback = RolloutReward(venv, counted.predict, scaled=False) if per_rollout else None
         agent.learn(total_timesteps=2 * n_steps, callback=callback)
         buffer = agent.rollout_buffer
         return counted.calls, buffer.rewards, buffer.returns, buffer.advantages, n_steps

@@ -2,26 +2,29 @@
 
 from __future__ import annotations
 
-import ast
 import json
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3 import SAC
 
-from rlhp.feedback.asking import Asker
-from rlhp.loop.checkpoints import RunState
-from rlhp.reward.config import RewardFitConfig
-from rlhp.loop.consumers import relabel_buffer
-from rlhp.store.notices import Notices, RunInfo
-from rlhp.feedback.queries import QueryMaker
-from rlhp.reward import make_reward_model
-from rlhp.feedback.schedule import LabelSchedule
 from rlhp.core.segments import Segment, SegmentCutter
+from rlhp.feedback.asking import Asker
+from rlhp.feedback.queries import QueryMaker
+from rlhp.feedback.schedule import LabelSchedule
 from rlhp.feedback.selection import make_selector
-from rlhp.store import Store
 from rlhp.feedback.teachers import make_teacher
+from rlhp.loop.checkpoints import RunState
+from rlhp.loop.consumers import relabel_buffer
+from rlhp.reward import make_reward_model
+from rlhp.reward.config import RewardFitConfig
+from rlhp.store import Store
+from rlhp.store.notices import Notices, RunInfo
 
 DATA = Path(__file__).parent / "data"
 SRC = Path(__file__).parent.parent / "src" / "rlhp"
@@ -120,15 +123,32 @@ def test_relabelling_gives_every_stored_transition_the_current_reward():
     env.close()
 
 
-def test_no_class_in_src_is_over_250_lines():
-    long = []
-    for path in SRC.rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ClassDef):
-                lines = node.end_lineno - node.lineno + 1
-                if lines > 250:
-                    long.append(f"{path.relative_to(SRC)}:{node.name} ({lines} lines)")
-    assert not long, long
+def _lint_imports(root: Path) -> subprocess.CompletedProcess[str]:
+    """import-linter's contracts (pyproject.toml) over the package under ``root/src``."""
+    lint = Path(sys.executable).with_name("lint-imports")
+    env = {**os.environ, "PYTHONPATH": str(root / "src")}
+    return subprocess.run(
+        [str(lint), "--config", str(root / "pyproject.toml"), "--no-cache"],
+        cwd=root, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+def test_the_layers_contract_holds_and_catches_an_import_from_below(tmp_path):
+    """The layers of pyproject.toml's contracts hold for the package, and the same check fails
+    once a low layer (the store) imports the command line, or a reader starts a run."""
+    here = _lint_imports(SRC.parents[1])
+    assert here.returncode == 0, here.stdout[-2000:]
+    for module, line in [
+        ("store/schema.py", "import rlhp.cli  # noqa"),
+        ("readers/api.py", "from rlhp.loop.run import train  # noqa"),
+    ]:
+        copy = tmp_path / module.replace("/", "-")
+        shutil.copytree(SRC, copy / "src" / "rlhp")
+        shutil.copy(SRC.parents[1] / "pyproject.toml", copy / "pyproject.toml")
+        target = copy / "src" / "rlhp" / module
+        target.write_text(target.read_text() + "\n" + line + "\n")
+        broken = _lint_imports(copy)
+        assert broken.returncode != 0 and "BROKEN" in broken.stdout, (module, broken.stdout[-1000:])
 
 
 def test_a_version_1_run_killed_mid_run_resumes_under_this_code(tmp_path):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rlhp.envs.presets import get_preset
 from rlhp.core.segments import Segment
+from rlhp.envs.presets import get_preset
 from rlhp.web.clips import (
     MAX_CLIP_SECONDS,
     MIN_CLIP_SECONDS,

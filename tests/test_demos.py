@@ -9,10 +9,10 @@ from stable_baselines3 import PPO, SAC
 
 from rlhp.cli import main
 from rlhp.config import TrainConfig
-from rlhp.core.judgements import DEMO_LABELLER
-from rlhp.feedback.demos import Demos, Episode, behaviour_cloning
 from rlhp.core.errors import RlhpError
+from rlhp.core.judgements import DEMO_LABELLER
 from rlhp.envs.presets import get_preset
+from rlhp.feedback.demos import Demos, Episode, behaviour_cloning
 from rlhp.loop.plan import plan_run
 from rlhp.loop.run import Run, train
 

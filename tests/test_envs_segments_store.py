@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from rlhp.envs.wrappers import physics_state, set_physics_state
 from rlhp.core.errors import RlhpError
 from rlhp.core.judgements import Judgement
-from rlhp.envs.presets import PRESETS, get_preset
 from rlhp.core.segments import Segment, SegmentCutter
+from rlhp.envs.presets import PRESETS, get_preset
+from rlhp.envs.wrappers import physics_state, set_physics_state
 from rlhp.store import (
     SCHEMA_VERSION,
     AlreadyAnswered,

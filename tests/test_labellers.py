@@ -7,18 +7,17 @@ import pytest
 import torch
 
 from rlhp.config import TrainConfig
-
-from rlhp.reward.config import RewardFitConfig
 from rlhp.core.errors import RlhpError
 from rlhp.core.judgements import Judgement
-from rlhp.reward.fitting import RewardFitter
 from rlhp.envs.presets import get_preset
 from rlhp.feedback.queries import answer_pending
-from rlhp.reward.reliability import estimate_error_rates, labeller_reliability
-from rlhp.reward import make_reward_model
-from rlhp.reward.losses import preference_loss
-from rlhp.store import Store
 from rlhp.feedback.teachers import make_teacher
+from rlhp.reward import make_reward_model
+from rlhp.reward.config import RewardFitConfig
+from rlhp.reward.fitting import RewardFitter
+from rlhp.reward.losses import preference_loss
+from rlhp.reward.reliability import estimate_error_rates, labeller_reliability
+from rlhp.store import Store
 from segment_helpers import step_segment
 
 

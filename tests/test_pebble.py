@@ -11,16 +11,15 @@ import pytest
 import torch
 from stable_baselines3 import SAC
 
-from rlhp.loop import warmup
-from rlhp.config import TrainConfig
-from rlhp.reward.config import RewardFitConfig
-from rlhp.loop.consumers import reset_critic
-from rlhp.core.errors import RlhpError
 from rlhp.agents.exploration import StateEntropyReward, knn_distances
-from rlhp.reward import make_reward_model
+from rlhp.config import TrainConfig
+from rlhp.core.errors import RlhpError
 from rlhp.feedback.schedule import LabelSchedule
+from rlhp.loop.consumers import reset_critic
 from rlhp.loop.plan import plan_run
 from rlhp.loop.run import Run
+from rlhp.reward import make_reward_model
+from rlhp.reward.config import RewardFitConfig
 
 
 def test_knn_distance_against_a_hand_computed_case():
@@ -205,7 +204,7 @@ def test_pretraining_feeds_the_first_queries(tmp_path):
     for cfg in (plain, pre):
         cfg.fit.pretrain_epochs = 5
     plain_run = Run(plan_run(plain))
-    random_steps = warmup.initial_steps(plain_run)
+    random_steps = plain_run._initial_steps()
     plain_run.execute()
     run = Run(plan_run(pre))
     run.execute()

@@ -11,19 +11,20 @@ import numpy as np
 import pytest
 import torch
 
-from rlhp.cli import build_parser, config_from_args
+from rlhp.cli import build_parser
+from rlhp.cli.train import config_from_args
 from rlhp.config import TrainConfig
-from rlhp.reward.config import RewardFitConfig
 from rlhp.core.judgements import Judgement
-from rlhp.reward.fitting import RewardFitter
+from rlhp.core.segments import Segment, SegmentCutter
 from rlhp.envs.pixels import ContinuousPlay, MinAtarEnv
 from rlhp.envs.presets import PRESETS, get_preset
-from rlhp.reward import EnsembleCNN, PreferenceData, make_reward_model
-from rlhp.reward.nets import PAPER_CONVS, SMALL_CONVS
-from rlhp.core.segments import Segment, SegmentCutter
-from rlhp.store import Store
 from rlhp.loop.plan import plan_run
 from rlhp.loop.run import train
+from rlhp.reward import EnsembleCNN, PreferenceData, make_reward_model
+from rlhp.reward.config import RewardFitConfig
+from rlhp.reward.fitting import RewardFitter
+from rlhp.reward.nets import PAPER_CONVS, SMALL_CONVS
+from rlhp.store import Store
 from rlhp.web.clips import ClipRenderer
 from segment_helpers import step_segment
 

@@ -1,23 +1,34 @@
 """Presets take rl-baselines3-zoo's values: per-algorithm normalisation, and the zoo's files
-for any env without a preset (read as data, never executed)."""
+for any env without a preset (read as data, never executed, from rlhp's own copy of them)."""
 
 from __future__ import annotations
 
+import fnmatch
+import importlib.metadata
+import importlib.util
+import json
 import pickle
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
 
 import pytest
 import yaml
 from torch import nn
 
-from rlhp.envs.wrappers import zoo
 from rlhp.agents.factory import ALGORITHMS, hyperparameters
+from rlhp.envs import zoo
 from rlhp.envs.presets import PRESETS, get_preset
-from rlhp.envs.zoo import LinearSchedule, ZooError, entry_from_mapping, parse_python_value, zoo_values
-
-needs_zoo = pytest.mark.skipif(
-    zoo.hyperparams_dir() is None,
-    reason="rl_zoo3's files are not installed (pip install --no-deps rl_zoo3)",
+from rlhp.envs.zoo import (
+    LinearSchedule,
+    ZooError,
+    entry_from_mapping,
+    parse_python_value,
+    zoo_values,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_mujoco_presets_normalise_per_algorithm_as_the_zoo_does():
@@ -35,10 +46,9 @@ def test_classic_control_presets_keep_their_normalisation_for_every_algorithm():
         assert {preset.normalize_for(a) for a in ALGORITHMS} == {expected}
 
 
-@needs_zoo
 def test_an_env_without_a_preset_takes_the_zoos_values_for_each_algorithm_it_lists():
     preset = get_preset("Acrobot-v1")
-    # rl_zoo3/hyperparams/ppo.yml, "Acrobot-v1".
+    # zoo_data/ppo.yml (rl_zoo3's hyperparams/ppo.yml), "Acrobot-v1".
     assert preset.algo_kwargs["ppo"] == {
         "n_steps": 256, "gae_lambda": 0.94, "gamma": 0.99, "n_epochs": 4, "ent_coef": 0.0,
     }  # fmt: skip
@@ -50,7 +60,6 @@ def test_an_env_without_a_preset_takes_the_zoos_values_for_each_algorithm_it_lis
     pickle.loads(pickle.dumps(preset))  # goes to the worker processes as it is
 
 
-@needs_zoo
 def test_the_zoos_n_envs_reaches_the_run(tmp_path):
     from rlhp.config import TrainConfig
     from rlhp.loop.plan import plan_run
@@ -60,7 +69,6 @@ def test_the_zoos_n_envs_reaches_the_run(tmp_path):
     assert plan_run(cfg, resume=False).preset.n_envs == 16
 
 
-@needs_zoo
 def test_another_version_of_a_listed_task_takes_its_entry():
     entry = zoo_values("ppo", "Humanoid-v5")  # the zoo lists Humanoid-v4
     assert entry is not None and entry.zoo_env_id == "Humanoid-v4"
@@ -72,14 +80,11 @@ def test_another_version_of_a_listed_task_takes_its_entry():
 
 
 def _policy_kwargs_strings(algo: str) -> list[tuple[str, str]]:
-    folder = zoo.hyperparams_dir()
-    assert folder is not None
-    table = yaml.safe_load((folder / f"{algo}.yml").read_text())
+    table = yaml.safe_load((zoo.hyperparams_dir() / f"{algo}.yml").read_text())
     return [(env, e["policy_kwargs"]) for env, e in table.items() if "policy_kwargs" in e]
 
 
-@needs_zoo
-@pytest.mark.parametrize("algo", ["ppo", "a2c", "sac", "trpo"])
+@pytest.mark.parametrize("algo", ALGORITHMS)
 def test_every_policy_kwargs_string_of_the_zoo_parses(algo):
     strings = _policy_kwargs_strings(algo)
     assert strings
@@ -91,15 +96,124 @@ def test_every_policy_kwargs_string_of_the_zoo_parses(algo):
             assert entry is not None and entry.algo_kwargs["policy_kwargs"] == value
 
 
-@needs_zoo
-@pytest.mark.parametrize("algo", ["ppo", "a2c", "sac", "trpo"])
+@pytest.mark.parametrize("algo", ALGORITHMS)
 def test_every_entry_of_the_zoo_reads(algo):
-    folder = zoo.hyperparams_dir()
-    assert folder is not None
-    for env in yaml.safe_load((folder / f"{algo}.yml").read_text()):
+    for env in yaml.safe_load((zoo.hyperparams_dir() / f"{algo}.yml").read_text()):
         if env not in ("default", "atari"):
             entry = zoo_values(algo, env)
             assert entry is not None and not set(entry.algo_kwargs) & set(zoo.DROPPED_KEYS)
+
+
+# Run in a child process in which rl_zoo3 cannot be imported, nor even found: a plain
+# ``pip install rlhp``. It prints what rlhp gives Acrobot-v1 for each algorithm.
+_WITHOUT_RL_ZOO3 = """
+import importlib.abc, importlib.util, json, sys
+
+class BlockRlZoo3(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "rl_zoo3" or name.startswith("rl_zoo3."):
+            raise ModuleNotFoundError(f"No module named {name!r} (blocked)", name=name)
+        return None
+
+sys.meta_path.insert(0, BlockRlZoo3())
+try:
+    import rl_zoo3  # noqa: F401
+except ImportError:
+    pass
+else:
+    raise SystemExit("rl_zoo3 is still importable")
+
+from rlhp.agents.factory import ALGORITHMS, hyperparameters
+from rlhp.envs import zoo
+from rlhp.envs.presets import get_preset
+
+preset = get_preset("Acrobot-v1")
+out = {
+    "dir": str(zoo.hyperparams_dir()),
+    "algos": {
+        algo: {
+            "kwargs": hyperparameters(algo, preset),
+            "n_envs": preset.algo_n_envs.get(algo),
+            "normalize": preset.normalize_for(algo),
+        }
+        for algo in ALGORITHMS
+        if algo in preset.algo_kwargs
+    },
+    "rl_zoo3_loaded": any(m.split(".")[0] == "rl_zoo3" for m in sys.modules),
+}
+print(json.dumps(out))
+"""
+
+
+def test_without_rl_zoo3_acrobot_gets_the_values_of_the_vendored_files():
+    run = subprocess.run([sys.executable, "-c", _WITHOUT_RL_ZOO3], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    assert got["rl_zoo3_loaded"] is False
+    assert Path(got["dir"]) == Path(zoo.__file__).resolve().with_name("zoo_data")
+    # What the zoo's files say, read here directly: every key but the run's length and policy,
+    # with n_envs and normalize as rlhp's own fields.
+    expected = {}
+    for algo in ALGORITHMS:
+        table = yaml.safe_load((zoo.hyperparams_dir() / f"{algo}.yml").read_text())
+        if "Acrobot-v1" in table:
+            entry = dict(table["Acrobot-v1"])
+            n_envs, normalize = entry.pop("n_envs", 1), entry.pop("normalize", False)
+            entry.pop("n_timesteps"), entry.pop("policy")
+            expected[algo] = {"kwargs": entry, "n_envs": n_envs, "normalize": normalize}
+    assert set(expected) == {"ppo", "a2c", "trpo"}  # sac.yml does not list Acrobot
+    assert got["algos"] == expected
+    assert got["algos"]["ppo"]["kwargs"] == {
+        "n_steps": 256, "gae_lambda": 0.94, "gamma": 0.99, "n_epochs": 4, "ent_coef": 0.0,
+    }  # fmt: skip
+
+
+def test_the_vendored_files_are_one_per_algorithm_with_the_zoos_licence_and_source():
+    folder = zoo.hyperparams_dir()
+    assert folder.parent == Path(zoo.__file__).resolve().parent
+    assert sorted(p.stem for p in folder.glob("*.yml")) == sorted(ALGORITHMS)
+    assert sorted(zoo.ZOO_ALGORITHMS) == sorted(ALGORITHMS)
+    licence = (folder / "LICENSE").read_text()
+    assert licence.startswith("MIT License") and "Copyright (c) 2019 Antonin RAFFIN" in licence
+    note = (folder / "README.md").read_text()
+    assert f"`rl_zoo3` package,\nversion **{zoo.ZOO_VERSION}**" in note
+    assert "github.com/DLR-RM/rl-baselines3-zoo" in note
+
+
+def test_a_non_editable_install_ships_the_vendored_files():
+    package_data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    globs = package_data["package-data"]["rlhp"]
+    package = ROOT / "src" / "rlhp"
+    files = [p.relative_to(package).as_posix() for p in zoo.hyperparams_dir().iterdir()]
+    assert {"LICENSE", "README.md"} <= {Path(f).name for f in files}
+    for name in files:
+        assert any(fnmatch.fnmatchcase(name, g) for g in globs), name
+
+
+def test_vendored_files_are_identical_to_the_installed_rl_zoo3s():
+    # Found, not imported: rl_zoo3's modules need its own dependencies and patch Gymnasium.
+    spec = importlib.util.find_spec("rl_zoo3")
+    if spec is None or not spec.submodule_search_locations:
+        pytest.skip("rl_zoo3 is not installed")
+    version = importlib.metadata.version("rl_zoo3")
+    if version != zoo.ZOO_VERSION:
+        pytest.skip(f"rl_zoo3 {version} is installed; the files are rl_zoo3 {zoo.ZOO_VERSION}'s")
+    installed = Path(next(iter(spec.submodule_search_locations))) / "hyperparams"
+    for algo in ALGORITHMS:
+        vendored = (zoo.hyperparams_dir() / f"{algo}.yml").read_bytes()
+        assert vendored == (installed / f"{algo}.yml").read_bytes(), algo
+
+
+def test_a_missing_vendored_file_is_an_error_not_sb3s_defaults(monkeypatch, tmp_path):
+    monkeypatch.setattr(zoo, "hyperparams_dir", lambda: tmp_path)
+    zoo._load.cache_clear()
+    try:
+        with pytest.raises(ZooError, match="ppo.yml is missing"):
+            zoo_values("ppo", "Acrobot-v1")
+    finally:
+        monkeypatch.undo()
+        zoo._load.cache_clear()
+    assert zoo_values("ppo", "Acrobot-v1") is not None
 
 
 def test_the_parser_reads_the_zoos_expressions_without_executing_them():

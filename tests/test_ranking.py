@@ -12,7 +12,6 @@ import torch
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
 from rlhp.core.judgements import Judgement
-from rlhp.reward.losses import preference_loss
 from rlhp.core.segments import Segment
 from rlhp.feedback.selection import (
     DisagreementSelector,
@@ -22,6 +21,7 @@ from rlhp.feedback.selection import (
 )
 from rlhp.feedback.teachers import SIMULATED_TEACHERS, SimulatedTeacher
 from rlhp.loop.run import train
+from rlhp.reward.losses import preference_loss
 
 
 def _segments(returns):

@@ -22,24 +22,24 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from rlhp.loop import checkpoints as ckpt_module
-from rlhp.feedback.asking import Asker
-from rlhp.loop.checkpoints import Checkpoints, RunState
-from rlhp.reward.config import RewardFitConfig
 from rlhp.core.errors import RlhpError
-from rlhp.reward.fitting import RewardFitter
-from rlhp.envs.presets import get_preset
-from rlhp.store.notices import Notices
-from rlhp.feedback.queries import QueryMaker
-from rlhp.reward import make_reward_model
-from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
-from rlhp.store.rundir import RunDir
-from rlhp.feedback.schedule import LabelSchedule
 from rlhp.core.segments import Segment
+from rlhp.envs.presets import get_preset
+from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
+from rlhp.feedback.asking import Asker
+from rlhp.feedback.queries import QueryMaker
+from rlhp.feedback.schedule import LabelSchedule
 from rlhp.feedback.selection import make_selector
-from rlhp.loop.progress_bar import ProgressBar
-from rlhp.store import Store
 from rlhp.feedback.teachers import CallableTeacher, TeacherError, make_teacher
+from rlhp.loop import checkpoints as ckpt_module
+from rlhp.loop.checkpoints import Checkpoints, RunState
+from rlhp.loop.progress_bar import ProgressBar
+from rlhp.reward import make_reward_model
+from rlhp.reward.config import RewardFitConfig
+from rlhp.reward.fitting import RewardFitter
+from rlhp.store import Store
+from rlhp.store.notices import Notices
+from rlhp.store.rundir import RunDir
 from test_crash_safety import assert_all_gone, family, wait_for_workers
 
 DATA = Path(__file__).parent / "data"

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from rlhp.reward.config import RewardFitConfig
-from rlhp.reward import AdaptiveL2, PreferenceData, make_reward_model, preference_loss
 from rlhp.core.segments import Segment
+from rlhp.reward import AdaptiveL2, PreferenceData, make_reward_model, preference_loss
+from rlhp.reward.config import RewardFitConfig
 
 
 def test_preference_loss_matches_hand_computation():

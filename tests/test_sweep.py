@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from rlhp.experiments.archive import KEPT_FILES, archive
 from rlhp.cli import main
 from rlhp.core.errors import RlhpError
+from rlhp.experiments.archive import KEPT_FILES, archive
 from rlhp.experiments.report import make_report
 from rlhp.experiments.sweep import Cell, load_spec, parse_spec, run_cell, run_sweep
 

@@ -27,12 +27,12 @@ from rlhp.agents.factory import hyperparameters
 from rlhp.cli import main
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
-from rlhp.loop.evaluation import evaluate, random_policy
 from rlhp.envs.presets import get_preset
-from rlhp.reward import make_reward_model
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
-from rlhp.store import Store
+from rlhp.loop.evaluation import evaluate, random_policy
 from rlhp.loop.run import train
+from rlhp.reward import make_reward_model
+from rlhp.store import Store
 
 # Measured: at 4,000 steps and 20 labels r̂ was too weak for a fresh PPO to beat a random policy
 # in 16k steps (-1227 vs -1146); at 12,000 steps and 60 labels it beats it by ~400 (-738).

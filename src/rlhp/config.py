@@ -9,6 +9,8 @@ from typing import Any
 
 from rlhp.agents.factory import ALGORITHMS as ALGOS
 from rlhp.core.errors import RlhpError
+from rlhp.core.options import TASK, at_least, fixed, flag_of, option, option_of
+from rlhp.envs.presets import PRESETS
 from rlhp.feedback.selection import SELECTORS
 from rlhp.feedback.teachers import CROWD_PREFIX, RANKING_TEACHERS, SIMULATED_TEACHERS, parse_crowd
 from rlhp.reward.config import RewardFitConfig
@@ -33,6 +35,9 @@ DEFAULT_STEPS = 200_000
 DEFAULT_LABELS = 700
 
 SCHEDULES = ("paper", "uniform")
+REWARDS = ("learned", "true")
+# How evaluations choose the policy's actions (``eval_deterministic``).
+EVAL_POLICIES = ("deterministic", "sampled")
 # Named sets of settings (``--method``): the paper's (the defaults), and PEBBLE's (Lee, Smith,
 # Abbeel 2021) where it differs: SAC whose replay buffer is relabelled with every reward version,
 # 9,000 steps of state-entropy pre-training after 1,000 random ones and the critic reset after
@@ -55,96 +60,254 @@ METHODS: dict[str, dict[str, Any]] = {
 }
 
 
-def _at_least(option: str, value: int | None, least: int) -> None:
-    """A one-line error for ``--option`` below ``least`` (0: non-negative, 1: positive); None
-    is an option not given."""
-    if value is not None and value < least:
-        need = "positive" if least == 1 else "non-negative"
-        raise RlhpError(f"--{option} must be {need}, got {value}")
+def _initial_labels(value: int | float) -> dict[str, Any]:
+    """``--initial-labels``: a number of labels (``350``), or a share of ``--labels`` (``50%``,
+    read as 0.5)."""
+    if isinstance(value, float):
+        return {"initial_label_fraction": value}
+    return {"initial_labels": value}
 
 
 @dataclass
 class TrainConfig:
-    """Everything a run needs; ``rlhp train`` builds one of these from its options."""
+    """Everything a run needs; ``rlhp train`` builds one of these from its options.
 
-    env_id: str = DEFAULT_ENV
-    steps: int = DEFAULT_STEPS
-    labels: int = DEFAULT_LABELS
-    seed: int = 0
-    run_dir: str = "runs/default"
-    algo: str = "ppo"
-    teacher: str = "oracle"
-    selection: str = "disagreement"
-    reward: str = "learned"
-    ablation: str | None = None
-    sync: bool = False
-    n_envs: int | None = None
-    segment_steps: int | None = None
+    Every field is an option of ``rlhp train`` (docs/options.md), declared here once. A field
+    not given is the task's own value: the paper's default, then what the task's preset
+    (``run_defaults``, e.g. Atari's A2C, 10M steps and 5,500 labels) and the named method
+    (``method``) set, so ``TrainConfig(env_id="ALE/Pong-v5")`` is the run that ``rlhp train
+    --env ALE/Pong-v5`` is.
+    """
+
+    env_id: str = fixed(
+        DEFAULT_ENV,
+        "Gymnasium env id, also my_module:MyEnv-v0 (imports my_module first)",
+        flag="--env",
+    )
+    steps: int = option(
+        DEFAULT_STEPS,
+        "env step budget (never exceeded)",
+        kind="int",
+        default_text=f"{DEFAULT_STEPS}; Atari 10M, MinAtar 1M",
+    )
+    labels: int = option(
+        DEFAULT_LABELS,
+        "label budget (never exceeded)",
+        kind="int",
+        default_text=f"{DEFAULT_LABELS}; Atari 5,500, MinAtar 1,000",
+    )
+    seed: int = option(0, "seed of the envs, the agent, r̂ and every random stream", kind="int")
+    run_dir: str = option(None, "run directory", default_text="runs/ENV-sSEED")
+    algo: str = option(
+        "ppo",
+        "the RL algorithm",
+        choices=ALGOS,
+        default_text="the task's own: ppo, trpo on Hopper, a2c on Atari",
+    )
+    teacher: str = option(
+        "oracle",
+        "who judges the clips: "
+        + "|".join(SIMULATED_TEACHERS)
+        + " (B-Pref's simulated teachers), human (the labelling page), "
+        "python:MODULE:FUNC (your function), crowd:A,B,... (simulated labellers "
+        "sharing the queries)",
+    )
+    selection: str = option("disagreement", "how queries are chosen", choices=tuple(SELECTORS))
+    reward: str = option(
+        "learned", "learned, or true: the RL baseline on the true reward", choices=REWARDS
+    )
+    ablation: str | None = option(
+        None, "one of the paper's ablations (§3.3)", choices=ABLATIONS, default_text="none"
+    )
+    sync: bool = option(
+        False,
+        "policy, queries and fitting in one deterministic process instead of three",
+        kind="switch",
+    )
+    n_envs: int | None = option(None, "parallel envs", kind="int", default_text="the task's")
+    segment_steps: int | None = option(
+        None,
+        "segment length in env steps",
+        kind="int",
+        default_text="the task's: 1.5 s of simulated time, Atari 25",
+    )
     # Paper A.1: 25% of the labels come from the random initial policy.
-    initial_label_fraction: float = 0.25
+    initial_label_fraction: float = option(
+        0.25, "share of --labels from the random policy", flag=""
+    )
     # A number of labels from the random policy instead of a fraction (Atari, A.2: 500).
-    initial_labels: int | None = None
-    # Fit on the most recent this many labels only (Atari, A.2: 3,000); None keeps all.
-    label_window: int | None = None
-    # Where the policy and the reward model compute: auto (CUDA for pixel tasks when there is
-    # a GPU, else the CPU), cpu or cuda.
-    device: str = "auto"
-    # Atari and MinAtar: what a lost game costs in what synthetic teachers judge (the paper
-    # gives no size; the presets use -10, and 0 in Pong); None keeps the preset's.
-    end_penalty: float | None = None
-    # Atari, MinAtar: a learned-reward agent sees a game's end as its episode's end, as the
-    # true-reward baseline does. Off keeps the paper's endless play (A.2: "we removed ... episode
-    # end signals"), whose end reaches the agent only through r̂; on, the end itself tells the
-    # agent something about the reward (losing stops its returns), which the labels did not.
-    # A diagnostic: on MinAtar's SpaceInvaders it did not help (docs/results.md, 2026-12-21).
-    show_game_ends: bool = False
-    label_rate_c: float | None = None
+    initial_labels: int | None = option(
+        None,
+        "labels from the random policy before RL: a number, or a share of --labels",
+        kind="count-or-share",
+        metavar="N|P%",
+        assign=_initial_labels,
+        default_text="25% of --labels (Swimmer, HalfCheetah 50%; Atari 500)",
+    )
+    label_window: int | None = option(
+        None,
+        "fit r̂ on the most recent N labels only",
+        kind="int",
+        default_text="all (Atari, MinAtar: 3,000)",
+    )
+    device: str = option(
+        "auto",
+        "where the policy and r̂ compute: auto is CUDA for pixel "
+        "tasks when a GPU is there, else the CPU",
+        choices=DEVICES,
+    )
+    end_penalty: float | None = option(
+        None,
+        "Atari, MinAtar: what a lost game costs in what synthetic teachers judge",
+        kind="float",
+        default_text="-10, Pong and Freeway 0",
+    )
+    # Off keeps the paper's endless play (A.2: "we removed ... episode end signals"), whose end
+    # reaches the agent only through r̂; on, the end itself tells the agent something about the
+    # reward (losing stops its returns), which the labels did not. A diagnostic: on MinAtar's
+    # SpaceInvaders it did not help (docs/results.md).
+    show_game_ends: bool = option(
+        False,
+        "Atari, MinAtar: r̂'s agent sees each game's end as an episode's end, as the "
+        "baseline does (a departure from the paper's endless play)",
+        kind="switch",
+    )
+    label_rate_c: float | None = option(
+        None, "c of the label rate ∝ c/(T+c)", flag="", default_text="the task's: 2e6, Atari 5e6"
+    )
     # Segments per query: 2 (the paper's pairs) up to 6, which the teacher ranks.
-    clips_per_query: int = 2
-    # Answers each query wants, from different people (--teacher human).
-    answers_per_query: int = 1
+    clips_per_query: int = option(
+        2,
+        "segments per query, 2-6; above 2 the teacher ranks them "
+        "(ties allowed) and r̂ learns from every pair the ranking orders",
+        kind="int",
+    )
+    answers_per_query: int = option(
+        1,
+        "answers each query wants from different labellers (--teacher human or crowd:...)",
+        kind="int",
+    )
     # Paper §2.2.4: draw many more candidate pairs than queries and keep the most disputed.
-    candidate_factor: int = 10
-    pool_size: int = 2000
-    eval_every: int = 25_000
-    eval_episodes: int = 5
-    final_eval_episodes: int = 10
-    # False: evaluations sample the policy's actions (seeded), as RL Baselines3 Zoo evaluates Atari.
-    eval_deterministic: bool = True
-    # Labels are asked for and the reward model refitted every steps/100 env steps, within
-    # [1,000, 10,000] (the paper's asynchronous fitting runs continuously).
-    round_every: int | None = None
-    checkpoint_every: int = 50_000
-    # A short clip of the policy every this many env steps (``videos/``, TensorBoard); off if None.
-    video_every: int | None = None
-    max_label_lag: int | None = None
-    # Off-policy agents: give the whole replay buffer the new r̂ at each reward version
-    # (PEBBLE, Lee et al. 2021); off keeps the paper's method, where r̂ is applied per step only.
-    relabel_replay: bool = False
-    # With relabel_replay: new critic weights at the first reward version (PEBBLE does so after
-    # its unsupervised pre-training, whose values the critic would otherwise keep).
-    reset_critic: bool = False
-    # Env steps of unsupervised pre-training on a state-entropy reward before the first labels,
-    # which then come from that policy's segments (PEBBLE); 0 keeps the random policy's (paper).
-    pretrain_steps: int = 0
-    # Off-policy agents: random actions before learning starts (None keeps the preset's).
-    learning_starts: int | None = None
-    # How labels spread over the run after the first ones: "paper" (a rate ∝ c / (T + c)) or
-    # "uniform" (equal batches every round, PEBBLE).
-    schedule: str = "paper"
-    # Demonstrations (rlhp.feedback.demos): behaviour cloning before RL, and their clips preferred to
-    # the initial policy's (Ibarz et al. 2018); None: none.
-    demos: str | None = None
-    bc_epochs: int = 20
-    # The named settings this config started from (``--method``; see METHODS).
-    method: str = "paper"
-    progress: bool = True
-    tensorboard: bool = True
-    fit: RewardFitConfig = field(default_factory=RewardFitConfig)
+    candidate_factor: int = option(10, "candidate pairs drawn per query", flag="")
+    pool_size: int = option(2000, "recent segments that queries are drawn from", flag="")
+    eval_every: int = option(25_000, "env steps between evaluations on the true reward", kind="int")
+    eval_episodes: int = option(5, "episodes of each evaluation", flag="")
+    final_eval_episodes: int = option(10, "episodes of the final evaluation", flag="")
+    eval_deterministic: bool = option(
+        True,
+        "how evaluations, rlhp evaluate and videos act: the policy's most likely action "
+        "(deterministic) or one sampled from it, seeded",
+        flag="--eval-policy",
+        choices=EVAL_POLICIES,
+        strict=True,
+        convert=lambda word: word == "deterministic",
+        default_text="deterministic; Atari, MinAtar: sampled, as RL Baselines3 Zoo evaluates games",
+    )
+    # The paper's asynchronous fitting runs continuously; in rounds, every steps/100.
+    round_every: int | None = option(
+        None,
+        "env steps between asking-and-fitting rounds",
+        kind="int",
+        default_text="steps/100 in [1,000, 10,000]",
+    )
+    checkpoint_every: int = option(50_000, "env steps between checkpoints", kind="int")
+    video_every: int | None = option(
+        None,
+        "env steps between short clips of the policy (RUN_DIR/videos/, TensorBoard)",
+        kind="int",
+        default_text="no clips",
+    )
+    max_label_lag: int | None = option(
+        None,
+        "pause the policy when the teacher is this many labels behind the schedule",
+        kind="int",
+        default_text="never pause",
+    )
+    # Off keeps the paper's method, where r̂ is applied per step only.
+    relabel_replay: bool = option(
+        False, "sac: give the whole replay buffer each new r̂ (PEBBLE)", kind="switch"
+    )
+    # PEBBLE resets the critic after its unsupervised pre-training, whose values it would keep.
+    reset_critic: bool = option(
+        False,
+        "with --relabel-replay: new critic weights at the first reward version (PEBBLE)",
+        kind="switch",
+    )
+    pretrain_steps: int = option(
+        0,
+        "env steps of unsupervised pre-training on a state-entropy "
+        "reward before the first labels (PEBBLE; 0: the random "
+        "policy's clips, the paper's)",
+        kind="int",
+    )
+    learning_starts: int | None = option(
+        None, "sac: random steps before learning starts", kind="int", default_text="the task's"
+    )
+    schedule: str = option(
+        "paper",
+        "how labels spread over a run: paper (a rate ∝ c/(T+c)) "
+        "or uniform (equal batches every round, PEBBLE)",
+        choices=SCHEDULES,
+    )
+    demos: str | None = option(
+        None,
+        "demonstrations, a file of rlhp demos or minari:DATASET_ID: "
+        "behaviour cloning first, and their clips preferred to the "
+        "initial policy's (Ibarz et al. 2018)",
+        default_text="none",
+    )
+    bc_epochs: int = option(20, "behaviour-cloning passes over --demos", kind="int")
+    method: str = option(
+        "paper",
+        "a named set of the options above: paper, or pebble (SAC, "
+        "relabelling, pre-training, 50-step segments, r̂ 3×128 tanh)",
+        choices=tuple(METHODS),
+    )
+    progress: bool = option(
+        True,
+        "no progress bar",
+        flag="--no-progress",
+        kind="switch",
+        set_to=False,
+        default_text="a progress bar",
+    )
+    tensorboard: bool = option(True, "TensorBoard logs in RUN_DIR/tb", flag="")
+    fit: RewardFitConfig = field(default=TASK)
+
+    def __post_init__(self) -> None:
+        """Resolve every field left to the task: the paper's default, then the task's preset
+        (``run_defaults``), then the method, under the values given."""
+        given = {
+            f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not TASK
+        }
+        method = given.get("method", "paper")
+        if method not in METHODS:
+            raise RlhpError(f"unknown --method {method!r}; choose from {', '.join(METHODS)}")
+        preset = PRESETS.get(self.env_id)
+        values = dict(preset.run_defaults) if preset is not None else {}
+        fit_values = dict(values.pop("fit", {}))
+        method_values = dict(METHODS[method])
+        fit_values.update(method_values.pop("fit", {}))
+        values.update(method_values)
+        if "initial_label_fraction" in given and "initial_labels" not in given:
+            values["initial_labels"] = None  # a share given replaces the task's number (Atari's)
+        for f in fields(self):
+            if getattr(self, f.name) is not TASK:
+                continue
+            if f.name == "fit":
+                self.fit = RewardFitConfig(**fit_values)
+            elif f.name in values:
+                setattr(self, f.name, values[f.name])
+            else:
+                opt = option_of(f)
+                assert opt is not None, f.name
+                setattr(self, f.name, opt.default)
+        if self.run_dir is None:
+            self.run_dir = f"runs/{self.env_id.replace('/', '-')}-s{self.seed}"
 
     def validate(self) -> None:
         """Raise :class:`RlhpError` with one line for the first bad value."""
-        _at_least("steps", self.steps, 1)
+        at_least("steps", self.steps, 1)
         if self.reward == "learned" and self.labels <= 0:
             raise RlhpError(f"--labels must be positive, got {self.labels}")
         if self.algo not in ALGOS:
@@ -153,7 +316,7 @@ class TrainConfig:
             raise RlhpError(
                 f"unknown --selection {self.selection!r}; choose from {', '.join(SELECTIONS)}"
             )
-        if self.reward not in ("learned", "true"):
+        if self.reward not in REWARDS:
             raise RlhpError(f"--reward must be 'learned' or 'true', got {self.reward!r}")
         if self.ablation is not None and self.ablation not in ABLATIONS:
             raise RlhpError(
@@ -170,19 +333,20 @@ class TrainConfig:
                 f"unknown --teacher {self.teacher!r}; choose from "
                 f"{', '.join(SYNTHETIC_TEACHERS)}, human, python:MODULE:FUNC, crowd:A,B,..."
             )
-        _at_least("n-envs", self.n_envs, 1)
-        _at_least("segment-steps", self.segment_steps, 1)
+        at_least("n-envs", self.n_envs, 1)
+        at_least("segment-steps", self.segment_steps, 1)
         if self.relabel_replay and self.algo != "sac":
             raise RlhpError(f"--relabel-replay needs an off-policy agent (sac), not {self.algo}")
-        _at_least("seed", self.seed, 0)
-        _at_least("video-every", self.video_every, 1)
-        _at_least("initial-labels", self.initial_labels, 0)
+        at_least("seed", self.seed, 0)
+        at_least("video-every", self.video_every, 1)
+        at_least("initial-labels", self.initial_labels, 0)
         if not 0.0 <= self.initial_label_fraction <= 1.0:
             raise RlhpError(
                 f"--initial-labels must be 0% to 100% of --labels, "
                 f"got {self.initial_label_fraction * 100:g}%"
             )
-        _at_least("label-window", self.label_window, 1)
+        at_least("label-window", self.label_window, 1)
+        at_least("max-label-lag", self.max_label_lag, 0)
         if self.device not in DEVICES:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
         if not 2 <= self.clips_per_query <= 6:
@@ -196,7 +360,7 @@ class TrainConfig:
                 f"--clips-per-query {self.clips_per_query}: --teacher {self.teacher} judges "
                 f"pairs only; teachers that rank: human, {', '.join(RANKING_TEACHERS)}"
             )
-        _at_least("answers-per-query", self.answers_per_query, 1)
+        at_least("answers-per-query", self.answers_per_query, 1)
         if crowd and self.answers_per_query > len(crowd):
             raise RlhpError(
                 f"--answers-per-query {self.answers_per_query}: the crowd has only "
@@ -213,8 +377,8 @@ class TrainConfig:
             and not Path(self.demos).is_file()
         ):
             raise RlhpError(f"--demos {self.demos}: no such file")
-        _at_least("bc-epochs", self.bc_epochs, 0)
-        _at_least("round-every", self.round_every, 1)
+        at_least("bc-epochs", self.bc_epochs, 0)
+        at_least("round-every", self.round_every, 1)
         if self.schedule not in SCHEDULES:
             raise RlhpError(
                 f"unknown --schedule {self.schedule!r}; choose from {', '.join(SCHEDULES)}"
@@ -223,7 +387,7 @@ class TrainConfig:
             raise RlhpError(f"unknown --method {self.method!r}; choose from {', '.join(METHODS)}")
         if self.reset_critic and not self.relabel_replay:
             raise RlhpError("--reset-critic needs --relabel-replay (an off-policy agent)")
-        _at_least("pretrain-steps", self.pretrain_steps, 0)
+        at_least("pretrain-steps", self.pretrain_steps, 0)
         if self.pretrain_steps and self.reward != "learned":
             raise RlhpError(
                 "--pretrain-steps: pre-training comes before the first labels; "
@@ -238,7 +402,7 @@ class TrainConfig:
                 "--show-game-ends is for learned-reward runs; a --reward true run always sees "
                 "each game's end"
             )
-        _at_least("learning-starts", self.learning_starts, 0)
+        at_least("learning-starts", self.learning_starts, 0)
         if self.learning_starts is not None and self.algo != "sac":
             raise RlhpError(f"--learning-starts is for off-policy agents (sac), not {self.algo}")
         self.fit.validate()
@@ -251,28 +415,9 @@ class TrainConfig:
 
     @classmethod
     def for_env(cls, env_id: str, **given: Any) -> TrainConfig:
-        """A config for ``env_id``: the task's own defaults (its preset's ``run_defaults``, e.g.
-        Atari's 10M steps, A2C and 5,500 labels), then the values ``given``."""
-        from rlhp.envs.presets import PRESETS
-
-        method = given.get("method") or "paper"
-        if method not in METHODS:
-            raise RlhpError(f"unknown --method {method!r}; choose from {', '.join(METHODS)}")
-        preset = PRESETS.get(env_id)
-        values = dict(preset.run_defaults) if preset is not None else {}
-        fit_values = dict(values.pop("fit", {}))
-        # The method's settings come over the task's; the options given over both.
-        method_values = dict(METHODS[method])
-        fit_values.update(method_values.pop("fit", {}))
-        values.update(method_values)
-        values.update({k: v for k, v in given.items() if v is not None})
-        if given.get("initial_label_fraction") is not None and given.get("initial_labels") is None:
-            values["initial_labels"] = None  # a share given replaces the task's number (Atari's)
-        fit = values.pop("fit", None)
-        if fit is None:
-            fit = RewardFitConfig(**fit_values)
-        values["method"] = method
-        return cls(env_id=env_id, fit=fit, **values)
+        """A config for ``env_id`` from the values ``given``; ``None`` is a value not given (the
+        task's own)."""
+        return cls(env_id=env_id, **{k: v for k, v in given.items() if v is not None})
 
     def apply_ablation(self) -> TrainConfig:
         """The paper's ablations (§3.3) as switches of the same system."""
@@ -318,4 +463,16 @@ def _tuples(data: dict[str, Any], cls: type) -> dict[str, Any]:
     for f in fields(cls):
         if f.name in out and isinstance(out[f.name], list):
             out[f.name] = tuple(out[f.name])
+    return out
+
+
+def option_flags() -> dict[str, bool]:
+    """The options of a run's config by name (without the dashes), each with whether it is a
+    switch (takes no value)."""
+    out = {}
+    for cls in (TrainConfig, RewardFitConfig):
+        for f in fields(cls):
+            flag, opt = flag_of(f), option_of(f)
+            if flag and opt is not None:
+                out[flag.lstrip("-")] = opt.kind == "switch"
     return out

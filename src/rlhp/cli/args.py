@@ -1,46 +1,105 @@
-"""Arguments that several commands share, and the parsers of option values."""
+"""Command-line options generated from the config's fields, and arguments several commands share.
+
+Every option of ``rlhp train`` is declared once, as a field of :class:`rlhp.config.TrainConfig`
+or :class:`rlhp.reward.config.RewardFitConfig` with an :class:`rlhp.core.options.Option` in its
+metadata; :func:`add_config_options` turns those into argparse options and
+:func:`values_given` reads them back into the fields they set.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+from typing import Any
 
-# How evaluations choose the policy's actions (``TrainConfig.eval_deterministic``).
-EVAL_POLICIES = ("deterministic", "sampled")
+from rlhp.config import TrainConfig
+from rlhp.core.options import Option, flag_of, option_of, parse_value
+from rlhp.reward.config import RewardFitConfig
 
-
-def _integer(text: str) -> int:
-    """An integer, also written like 1e6; its range is checked with the rest of the config."""
-    try:
-        return int(float(text)) if "e" in text.lower() else int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+# Where the options of RewardFitConfig land in the parsed namespace (apart from TrainConfig's).
+FIT_PREFIX = "fit__"
 
 
-def _count_or_share(text: str) -> int | float:
-    """A number of labels (``350``), or a share of ``--labels`` written as a percentage (``50%``,
-    returned as the fraction 0.5); ranges are checked with the rest of the config."""
-    if text.endswith("%"):
+def _reader(kind: str) -> Any:
+    def read(text: str) -> Any:
         try:
-            return float(text[:-1]) / 100.0
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected N or P%, got {text!r}") from None
-    try:
-        return _integer(text)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"expected N or P%, got {text!r}") from None
+            return parse_value(kind, text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    read.__name__ = kind  # argparse names the type in some of its messages
+    return read
 
 
-def _widths(text: str) -> tuple[int, ...]:
-    """Layer widths written as comma-separated positive integers: ``128,128,128``."""
-    try:
-        widths = tuple(int(part) for part in text.split(","))
-    except ValueError:
-        widths = ()
-    if not widths or min(widths) < 1:
-        raise argparse.ArgumentTypeError(
-            f"expected positive widths separated by commas (e.g. 64,64), got {text!r}"
-        )
-    return widths
+def help_text(opt: Option) -> str:
+    """An option's one line of help, with its values and its default."""
+    text = opt.help
+    if opt.choices and opt.kind != "switch":
+        text += f" ({'|'.join(opt.choices)})"
+    default = opt.default_text if opt.default_text is not None else opt.default
+    if opt.kind != "switch" or opt.default_text is not None:
+        text += f"; default: {default}"
+    return text
+
+
+def add_option(p: argparse.ArgumentParser, f: dataclasses.Field[Any], dest: str) -> None:
+    """The argparse option of one config field (its value ``None`` where it is not given)."""
+    opt, flag = option_of(f), flag_of(f)
+    assert opt is not None and flag is not None, f.name
+    kw: dict[str, Any] = {"dest": dest, "default": None, "help": help_text(opt).replace("%", "%%")}
+    if opt.kind == "switch":
+        kw.update(action="store_const", const=opt.set_to)
+    else:
+        kw["type"] = _reader(opt.kind)
+        if opt.choices and opt.strict:
+            kw["choices"] = tuple(opt.choices)
+        kw["metavar"] = opt.metavar or f.name.upper()
+    p.add_argument(flag, **kw)
+
+
+def add_config_options(p: argparse.ArgumentParser) -> None:
+    """Every option of a run's config, in the order the fields are declared."""
+    for f in dataclasses.fields(TrainConfig):
+        if flag_of(f):
+            add_option(p, f, f.name)
+    for f in dataclasses.fields(RewardFitConfig):
+        if flag_of(f):
+            add_option(p, f, FIT_PREFIX + f.name)
+
+
+def _given(cls: type, args: argparse.Namespace, prefix: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        opt = option_of(f)
+        if opt is None or not flag_of(f):
+            continue
+        value = getattr(args, prefix + f.name, None)
+        if value is None:
+            continue
+        if opt.assign is not None:
+            out.update(opt.assign(value))
+        else:
+            out[f.name] = opt.convert(value) if opt.convert is not None else value
+    return out
+
+
+def values_given(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The fields of TrainConfig and of its RewardFitConfig that the options given set."""
+    return _given(TrainConfig, args, ""), _given(RewardFitConfig, args, FIT_PREFIX)
+
+
+def add_eval_policy_argument(p: argparse.ArgumentParser) -> None:
+    """``--eval-policy deterministic|sampled`` (the run's own option) for commands that play a
+    saved run's policy; not given, the run's own choice."""
+    add_option(p, TrainConfig.__dataclass_fields__["eval_deterministic"], "eval_deterministic")
+
+
+def eval_deterministic(args: argparse.Namespace) -> bool | None:
+    """``--eval-policy`` as ``eval_deterministic``; None where it was not given."""
+    value = args.eval_deterministic
+    opt = option_of(TrainConfig.__dataclass_fields__["eval_deterministic"])
+    assert opt is not None and opt.convert is not None
+    return None if value is None else bool(opt.convert(value))
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,18 +112,3 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         metavar="STEP",
         help="env step of the checkpoint (default: the newest)",
     )
-
-
-def add_eval_policy_argument(p: argparse.ArgumentParser, default: str) -> None:
-    """``--eval-policy deterministic|sampled``: how evaluations choose the policy's actions."""
-    p.add_argument(
-        "--eval-policy",
-        choices=EVAL_POLICIES,
-        default=None,
-        help=f"the most likely action or one sampled from the policy ({default})",
-    )
-
-
-def eval_deterministic(args: argparse.Namespace) -> bool | None:
-    """``--eval-policy`` as ``eval_deterministic``; None where it was not given."""
-    return None if args.eval_policy is None else args.eval_policy == "deterministic"

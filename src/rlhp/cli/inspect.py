@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the seeds and episodes of the run's final evaluation (reproduces "
         "summary.json's true_return)",
     )
-    add_eval_policy_argument(p, "default: as the run's evaluations")
+    add_eval_policy_argument(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=_evaluate_command)
 

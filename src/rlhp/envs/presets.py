@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import functools
 import pickle
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -55,7 +54,7 @@ from rlhp.envs.wrappers import (
     quiet_repeated_mujoco_warnings,
     split_env_id,
 )
-from rlhp.envs.zoo import LinearSchedule, hyperparams_dir, zoo_values
+from rlhp.envs.zoo import LinearSchedule, zoo_values
 
 # Paper A.1: segments of 1.5 s of simulated time, "which varies from 15 to 60 timesteps".
 SEGMENT_SECONDS = 1.5
@@ -638,12 +637,6 @@ def generic_preset(env_id: str) -> EnvPreset:
         seg = _segment_steps(float(dt)) if dt else 25
     finally:
         env.close()
-    if hyperparams_dir() is None:
-        warnings.warn(
-            "rl_zoo3 is not installed (pip install --no-deps rl_zoo3): envs without a preset "
-            "train with Stable-Baselines3's default hyperparameters",
-            stacklevel=2,
-        )
     algo_kwargs: dict[str, dict[str, Any]] = {}
     algo_n_envs: dict[str, int] = {}
     algo_normalize: dict[str, bool] = {}

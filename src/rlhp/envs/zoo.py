@@ -5,13 +5,12 @@ The zoo publishes one YAML file per algorithm (``rl_zoo3/hyperparams/ppo.yml``, 
 env into what rlhp needs: Stable-Baselines3 keyword arguments, the number of parallel envs and
 whether the run is normalised.
 
-Where the files come from: the ``rl_zoo3`` package on PyPI ships them. Its own dependencies
-(optuna, the Hugging Face hub, moviepy, ...) are not needed to read them, and installing them
-downgrades Pillow and python-dateutil, so rlhp installs it with ``pip install --no-deps rl_zoo3``
-and never imports its modules (importing ``rl_zoo3`` would also patch Gymnasium's ``TimeLimit``):
-the files are found through the import system's spec of the package, without running its code.
-Without ``rl_zoo3`` installed, :func:`zoo_values` returns ``None`` for every env, i.e. SB3's
-defaults.
+Where the files come from: rlhp ships its own copy of the four files it reads (one per algorithm
+in :data:`rlhp.agents.factory.ALGORITHMS`), taken verbatim from the ``rl_zoo3`` package
+(:data:`ZOO_VERSION`, MIT-licensed) and kept in ``rlhp/envs/zoo_data/`` with the zoo's licence and
+a note of their source. ``rl_zoo3`` itself is not needed and never imported (importing it would
+also patch Gymnasium's ``TimeLimit``), so every install of rlhp, with or without it, gives an env
+the same values.
 
 How an entry is read:
 
@@ -39,7 +38,6 @@ from __future__ import annotations
 import ast
 import functools
 import importlib
-import importlib.util
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,7 +46,10 @@ import yaml
 
 from rlhp.core.errors import RlhpError
 
-ZOO_PACKAGE = "rl_zoo3"
+# The rl_zoo3 release the files in zoo_data/ were copied from.
+ZOO_VERSION = "2.9.2"
+# The algorithms whose files are shipped (rlhp.agents.factory.ALGORITHMS).
+ZOO_ALGORITHMS = ("ppo", "a2c", "sac", "trpo")
 
 # Keys of a zoo entry that rlhp does not pass to the SB3 class, with the reason.
 DROPPED_KEYS: dict[str, str] = {
@@ -110,30 +111,18 @@ class ZooEntry:
     dropped: tuple[str, ...] = ()
 
 
-def hyperparams_dir() -> Path | None:
-    """The folder of the installed ``rl_zoo3``'s YAML files, or ``None`` if it is not installed.
-
-    Found from the package's import spec, which locates the package without running its code.
-    """
-    try:
-        spec = importlib.util.find_spec(ZOO_PACKAGE)
-    except (ImportError, ValueError):
-        return None
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    for location in spec.submodule_search_locations:
-        folder = Path(location) / "hyperparams"
-        if folder.is_dir():
-            return folder
-    return None
+def hyperparams_dir() -> Path:
+    """The folder of rlhp's copy of the zoo's YAML files (``rlhp/envs/zoo_data``)."""
+    return Path(__file__).resolve().with_name("zoo_data")
 
 
 @functools.cache
 def _load(algo: str) -> dict[str, Any]:
-    folder = hyperparams_dir()
-    path = folder / f"{algo}.yml" if folder else None
-    if path is None or not path.is_file():
+    if algo not in ZOO_ALGORITHMS:
         return {}
+    path = hyperparams_dir() / f"{algo}.yml"
+    if not path.is_file():
+        raise ZooError(f"{path} is missing: this install of rlhp lacks its package data")
     with open(path, encoding="utf-8") as f:
         data = yaml.safe_load(f)
     return data if isinstance(data, dict) else {}
@@ -178,7 +167,8 @@ def zoo_values(algo: str, env_id: str) -> ZooEntry | None:
         env_id: a Gymnasium id without a ``module:`` prefix.
 
     Raises:
-        ZooError: the entry holds a value rlhp cannot read.
+        ZooError: the entry holds a value rlhp cannot read, or rlhp's copy of the zoo's file
+            for ``algo`` is missing (a broken install).
     """
     table = _load(algo)
     key = _find_entry(table, env_id)

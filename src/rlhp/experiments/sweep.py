@@ -20,8 +20,6 @@ that every node sees). A failed cell is reported with the tail of its stderr; th
 
 from __future__ import annotations
 
-import argparse
-import functools
 import json
 import os
 import shutil
@@ -567,30 +565,18 @@ def _parse_args(raw: Any, where: str) -> dict[str, Any]:
         raise RlhpError(
             f"{where}: {', '.join(sorted(reserved))} are set by the spec's structure, not 'args'"
         )
-    options = _train_options()
+    options = C.option_flags()
     for key, value in args.items():
-        action = options.get(key)
-        if action is None:
+        switch = options.get(key)
+        if switch is None:
             raise RlhpError(f"{where}: --{key} is not an option of `rlhp train`")
-        if action.nargs == 0:
+        if switch:
             if not isinstance(value, bool):
                 raise RlhpError(f"{where}: --{key} is a switch; give it true or false")
         elif isinstance(value, bool):
             # YAML reads `reward: true` as a boolean; the option takes the word.
             args[key] = str(value).lower()
     return args
-
-
-@functools.cache
-def _train_options() -> dict[str, argparse.Action]:
-    """`rlhp train`'s options by name (without the dashes), from its own parser (built once;
-    every env, variant and the spec's own ``args`` are checked against it)."""
-    from rlhp.cli.train import register as add_train_parser
-
-    subparsers = argparse.ArgumentParser().add_subparsers()
-    add_train_parser(subparsers)
-    train = subparsers.choices["train"]
-    return {o.lstrip("-"): a for a in train._actions for o in a.option_strings}
 
 
 def _option_words(options: dict[str, Any]) -> Iterable[str]:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import math
-import os
 import queue
 import threading
 from collections.abc import Callable, Sequence
@@ -28,6 +27,7 @@ import numpy as np
 
 from rlhp.core.errors import RlhpError
 from rlhp.core.judgements import TWO_CLIP_ANSWERS, Judgement
+from rlhp.core.options import ENVIRONMENT, environment
 from rlhp.core.segments import Segment
 
 
@@ -225,7 +225,7 @@ class TeacherError(RlhpError):
 
 # A user teacher's answer to one query may take this long (a script, a call to a model);
 # ``RLHP_TEACHER_TIME_LIMIT`` (seconds) changes it.
-TEACHER_TIME_LIMIT_SECONDS = 60.0
+TEACHER_TIME_LIMIT_SECONDS = float(ENVIRONMENT["RLHP_TEACHER_TIME_LIMIT"][0])
 
 
 class CallableTeacher:
@@ -359,6 +359,6 @@ def make_teacher(spec: str, rng: np.random.Generator) -> Teacher | Crowd:
             ]
         )
     if spec.startswith("python:"):
-        limit = float(os.environ.get("RLHP_TEACHER_TIME_LIMIT", TEACHER_TIME_LIMIT_SECONDS))
+        limit = float(environment("RLHP_TEACHER_TIME_LIMIT"))
         return CallableTeacher(load_callable(spec), name=spec, time_limit=limit or None)
     raise RlhpError(f"teacher {spec!r} cannot judge synchronously")

@@ -8,14 +8,15 @@ steps per second, the labels, the reward version and the last true return.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from typing import Any, TextIO
 
 from tqdm import tqdm
 
-PROGRESS_LOG_SECONDS = 30.0
+from rlhp.core.options import ENVIRONMENT, environment
+
+PROGRESS_LOG_SECONDS = float(ENVIRONMENT["RLHP_PROGRESS_SECONDS"][0])
 
 
 class ProgressBar:
@@ -40,7 +41,7 @@ class ProgressBar:
     ) -> None:
         self.total, self.desc, self.enabled = total, desc, enabled
         if log_every is None:
-            log_every = float(os.environ.get("RLHP_PROGRESS_SECONDS", PROGRESS_LOG_SECONDS))
+            log_every = float(environment("RLHP_PROGRESS_SECONDS"))
         self.log_every = log_every
         self.stream = stream
         self._bar: tqdm | None = None

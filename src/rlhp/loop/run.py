@@ -13,7 +13,6 @@ or in worker processes beside the policy (the default). The run directory's layo
 from __future__ import annotations
 
 import json
-import os
 import signal
 import threading
 import time
@@ -33,6 +32,7 @@ from rlhp.agents.factory import algo_class, make_agent, resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
 from rlhp.core.errors import RlhpError, Terminated
+from rlhp.core.options import environment
 from rlhp.core.rng import eval_seed, fresh_seed
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 from rlhp.feedback.demos import Demos, behaviour_cloning
@@ -85,7 +85,7 @@ class Run:
         self.preset = preset = plan.preset
         self.rundir = RunDir(plan.run_dir)
         self.learned = cfg.reward == "learned"
-        torch.set_num_threads(int(os.environ.get("RLHP_TORCH_THREADS", "1")))
+        torch.set_num_threads(int(environment("RLHP_TORCH_THREADS")))
         self.device = resolve_device(cfg.device, preset)
 
         self.rundir.models.mkdir(parents=True, exist_ok=True)

@@ -39,6 +39,7 @@ import torch
 from rlhp.agents.factory import resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
+from rlhp.core.options import ENVIRONMENT, environment
 from rlhp.core.rng import QUERY_STREAM, stream
 from rlhp.envs.presets import EnvPreset
 from rlhp.loop.parts import label_schedule, make_asker, make_fitter, run_teacher
@@ -57,11 +58,11 @@ MAX_RESTARTS = 3
 # A worker that writes no heartbeat for this long is taken for hung, killed and restarted
 # (``RLHP_HEARTBEAT_SECONDS`` changes it). Long enough for the slowest poll: a routine fit is
 # bounded by max_steps_per_fit, a user teacher's call by its time limit (60 s).
-HEARTBEAT_LIMIT_SECONDS = 300.0
+HEARTBEAT_LIMIT_SECONDS = float(ENVIRONMENT["RLHP_HEARTBEAT_SECONDS"][0])
 
 
 def heartbeat_limit() -> float:
-    return float(os.environ.get("RLHP_HEARTBEAT_SECONDS", HEARTBEAT_LIMIT_SECONDS))
+    return float(environment("RLHP_HEARTBEAT_SECONDS"))
 
 
 WORKER_NICENESS = 10
@@ -76,7 +77,7 @@ def worker_cpus() -> set[int] | None:
     and fitting get. ``None`` (no restriction) where there is only one CPU, off Linux, or with
     ``RLHP_PIN_CPUS=0``.
     """
-    if os.environ.get("RLHP_PIN_CPUS", "1") == "0" or not hasattr(os, "sched_getaffinity"):
+    if environment("RLHP_PIN_CPUS") == "0" or not hasattr(os, "sched_getaffinity"):
         return None
     cpus = os.sched_getaffinity(0)
     if len(cpus) < 2:

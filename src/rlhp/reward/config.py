@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rlhp.core.errors import RlhpError
+from rlhp.core.options import at_least, fixed
 
 # What r̂ may see (RewardFitConfig.inputs; None: the paper's choice for the space).
 REWARD_INPUTS = ("obs", "obs+action")
@@ -17,7 +18,14 @@ class RewardFitConfig:
     """Reward fitting (paper §2.2.3 and A.1)."""
 
     ensemble_size: int = 3
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = fixed(
+        (64, 64),
+        "r̂'s hidden layers on vector observations",
+        flag="--reward-hidden",
+        kind="widths",
+        metavar="W,W,...",
+        default_text="64,64 (the paper's; pebble 128,128,128)",
+    )
     leaky_relu_slope: float = 0.01
     dropout: float = 0.0
     bootstrap: bool = True
@@ -37,19 +45,46 @@ class RewardFitConfig:
     epochs_per_fit: int = 30
     # Caps one round's gradient steps, so a fit costs the same with 50 labels or 5,000.
     max_steps_per_fit: int = 150
-    pretrain_epochs: int = 200
+    pretrain_epochs: int = fixed(
+        200,
+        "epochs of reward pre-training on the first labels",
+        kind="int",
+        default_text="200, the paper's (MinAtar 50)",
+    )
     loss: str = "bradley-terry"  # or "target": MSE on the true segment return (ablation)
     # The MLP's output: "linear" (the paper) or "tanh" (PEBBLE).
-    output: str = "linear"
+    output: str = fixed(
+        "linear",
+        "r̂'s last layer: linear (the paper's) or tanh, bounded (PEBBLE's)",
+        flag="--reward-output",
+        choices=REWARD_OUTPUTS,
+        strict=True,
+    )
     # What r̂ sees: "obs+action" or "obs"; None: the paper's choice for the space, obs ‖ action
     # on MuJoCo (A.1) and the frames alone on Atari (A.2) and MinAtar.
-    inputs: str | None = None
+    inputs: str | None = fixed(
+        None,
+        "what r̂ sees (on frames a discrete action is given as one-hot planes)",
+        flag="--reward-inputs",
+        choices=REWARD_INPUTS,
+        strict=True,
+        default_text="the paper's: obs+action on MuJoCo, the frames alone on Atari and MinAtar",
+    )
     # With several labellers, each answer's ε is its labeller's estimated error rate
     # (rlhp.reward.reliability); False keeps the one ε above for everyone (--equal-labellers).
-    labeller_weights: bool = True
+    labeller_weights: bool = fixed(
+        True,
+        "trust every labeller alike (the paper's ε for all answers) instead of "
+        "weighting each by their estimated error rate",
+        flag="--equal-labellers",
+        kind="switch",
+        set_to=False,
+        default_text="weighted",
+    )
 
     def validate(self) -> None:
         """Raise RlhpError on settings that cannot work."""
+        at_least("pretrain-epochs", self.pretrain_epochs, 1)
         if self.micro_batch is not None and self.micro_batch < 1:
             raise RlhpError(f"micro_batch must be positive, got {self.micro_batch}")
         if self.inputs is not None and self.inputs not in REWARD_INPUTS:
