@@ -103,6 +103,14 @@ class Coordinator:
             self.bar.waiting(f"waiting for labels {self.store.count_labels()}/{need}")
             time.sleep(poll)
 
+    def pretraining(self, done: int, epochs: int) -> None:
+        """The reward model's pre-training on the first labels, on the progress bar and in the
+        log lines (200 epochs of the paper's CNN take minutes on a CPU)."""
+        self.bar.waiting(
+            f"pre-training the reward model on {self.store.count_labels()} labels: "
+            f"epoch {done + 1}/{epochs}"
+        )
+
     def check(self) -> None:
         """Raise if a worker died (async)."""
 
@@ -172,7 +180,7 @@ class SyncCoordinator(Coordinator):
             if epochs is None:  # a routine refit; the pre-training before RL runs in full
                 info = self.fitter.fit_and_publish(fit.epochs_per_fit, fit.max_steps_per_fit)
             else:
-                info = self.fitter.fit_and_publish(epochs)
+                info = self.fitter.fit_and_publish(epochs, progress=self.pretraining)
             if info is not None:
                 self.log_scalars({f"reward/{k}": v for k, v in info.items()})
                 self.on_new_version()
@@ -249,7 +257,9 @@ class AsyncCoordinator(Coordinator):
         self.follower.refresh()
         self.wait_for_labels(self.schedule.initial, poll=0.2, done=self.follower.refresh)
         if self.follower.version == 0:
-            info = self.fitter.fit_and_publish(self.cfg.fit.pretrain_epochs)
+            info = self.fitter.fit_and_publish(
+                self.cfg.fit.pretrain_epochs, progress=self.pretraining
+            )
             self.follower.version = info["version"] if info else 0
         self.on_new_version()
 

@@ -13,6 +13,7 @@ from rlhp.core.judgements import DEMO_LABELLER, DEMO_QUERY_BASE
 from rlhp.core.rng import FIT_STREAM, stream
 from rlhp.core.segments import Segment
 from rlhp.reward import PairTarget, PreferenceData, RewardModel
+from rlhp.reward.model import Progress
 from rlhp.reward.reliability import LabellerReliability, labeller_reliability
 from rlhp.store import Store
 
@@ -164,7 +165,9 @@ class RewardFitter:
     def labelled_segment_ids(self) -> set[int]:
         return set(self._labelled_ids)
 
-    def fit_and_publish(self, epochs: int, max_steps: int | None = None) -> dict | None:
+    def fit_and_publish(
+        self, epochs: int, max_steps: int | None = None, progress: Progress | None = None
+    ) -> dict | None:
         """One fit, the normalisation refreshed on recent behaviour, and a new version.
 
         A fit whose training loss or weights are not finite (a NaN in a segment, a diverged
@@ -180,7 +183,7 @@ class RewardFitter:
             rates = np.array([self.error_rates.get(n, base) for n in data.labellers])
             data.error_rate = rates[data.labeller].astype(np.float32)
         before = copy.deepcopy(self.model.state())
-        result = self.model.fit(data, epochs, max_steps)
+        result = self.model.fit(data, epochs, max_steps, progress)
         recent = self.store.recent_segments(self.norm_segments)
         if recent:
             self.model.update_normalization(

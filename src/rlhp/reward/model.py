@@ -14,6 +14,7 @@ import functools
 import io
 import pickle
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,10 @@ from rlhp.reward.nets import EnsembleNetwork
 # over a pool of frames to a few hundred MB. MuJoCo's pools stay under it and are evaluated in
 # one pass (2,000 segments × steps × features: HalfCheetah 1.4 M, Ant 6.8 M).
 CHUNK_FLOATS = 8 * 2**20
+
+
+# Told before each pass of a fit: (passes done, passes in all).
+Progress = Callable[[int, int], None]
 
 
 @dataclass
@@ -65,8 +70,15 @@ class RewardModel(ABC):
         """Each member's normalised return of each segment, ``(k, N)``."""
 
     @abstractmethod
-    def fit(self, data: PreferenceData, epochs: int, max_steps: int | None = None) -> FitResult:
-        """Fit on pairwise targets; ``epochs`` passes or ``max_steps`` minibatches."""
+    def fit(
+        self,
+        data: PreferenceData,
+        epochs: int,
+        max_steps: int | None = None,
+        progress: Progress | None = None,
+    ) -> FitResult:
+        """Fit on pairwise targets; ``epochs`` passes or ``max_steps`` minibatches;
+        ``progress(done, epochs)`` after each pass."""
 
     @abstractmethod
     def left_probabilities(self, data: PreferenceData, idx: np.ndarray) -> np.ndarray:
@@ -328,7 +340,13 @@ class EnsembleRewardModel(_EnsembleState):
             return np.stack([self.rng.choice(train_idx, n, replace=True) for _ in range(self.k)])
         return np.stack([train_idx] * self.k)
 
-    def fit(self, data: PreferenceData, epochs: int, max_steps: int | None = None) -> FitResult:
+    def fit(
+        self,
+        data: PreferenceData,
+        epochs: int,
+        max_steps: int | None = None,
+        progress: Progress | None = None,
+    ) -> FitResult:
         train_idx = np.flatnonzero(~data.is_val)
         val_idx = np.flatnonzero(data.is_val)
         if len(train_idx) == 0:  # too few labels to hold any out: train on all of them
@@ -340,9 +358,11 @@ class EnsembleRewardModel(_EnsembleState):
         bs = min(self.cfg.batch_size, n)
         steps = 0
         self.net.train()
-        for _ in range(epochs):
+        for epoch in range(epochs):
             if max_steps is not None and steps >= max_steps:
                 break
+            if progress is not None:
+                progress(epoch, epochs)
             order = np.stack([self.rng.permutation(row) for row in member_sets])
             for start in range(0, n, bs):
                 if max_steps is not None and steps >= max_steps:
