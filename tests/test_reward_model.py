@@ -186,3 +186,19 @@ def test_a_reward_of_the_observation_alone_ignores_the_action():
     np.testing.assert_array_equal(alone.predict(obs, a1), alone.predict(obs, a2))
     with pytest.raises(ValueError, match="obs or obs\\+action"):
         make_reward_model(obs_space, act_space, RewardFitConfig(inputs="action"))
+
+
+def test_a_fit_reports_each_pass_and_the_same_fit_without_a_listener():
+    """The pre-training's progress: told before each pass, ``(done, epochs)``, and the fit
+    itself is the one without a listener (the same weights)."""
+    rng = np.random.default_rng(3)
+    segs = _segments(rng, 80)
+    pairs = [(segs[2 * q], segs[2 * q + 1], float(q % 2), q + 1) for q in range(40)]
+    data = PreferenceData.build(pairs, val_fraction=0.3)
+    told: list[tuple[int, int]] = []
+    listened, quiet = _model(), _model()
+    listened.fit(data, epochs=4, progress=lambda done, total: told.append((done, total)))
+    quiet.fit(data, epochs=4)
+    assert told == [(0, 4), (1, 4), (2, 4), (3, 4)]
+    for a, b in zip(listened.state()["net"].values(), quiet.state()["net"].values(), strict=True):
+        assert torch.equal(a, b)
