@@ -11,6 +11,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from stable_baselines3 import SAC
 
 from rlhp.core.segments import Segment, SegmentCutter
@@ -186,3 +187,18 @@ def test_a_version_1_run_killed_mid_run_resumes_under_this_code(tmp_path):
     assert [int(r.split(",")[0]) for r in rows] == [4000, 8000, 12000]
     # In the directory it was moved to, not where its config says it was started.
     assert (run_dir / "summary.json").exists()
+
+
+def test_classes_pickled_under_the_old_module_paths_still_load():
+    """Saved runs from before the layered folders pickle classes by their old paths: a CNN
+    policy's features extractor in policy.zip, demonstrations' fixed statistics in
+    vecnormalize.pkl. They load as the classes that are there now."""
+    import pickle
+
+    from rlhp.agents.policies import SmallFrameCNN
+    from rlhp.feedback.demos import FixedStats
+
+    assert pickle.loads(b"crlhp.policies\nSmallFrameCNN\n.") is SmallFrameCNN
+    assert pickle.loads(b"crlhp.demos\nFixedStats\n.") is FixedStats
+    with pytest.raises(ModuleNotFoundError):
+        pickle.loads(b"crlhp.no_such_module\nThing\n.")
