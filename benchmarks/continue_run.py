@@ -38,16 +38,15 @@ def main() -> None:
     import torch
     from stable_baselines3 import SAC
 
-    from rlhp.readers.api import find_checkpoint, latest_reward_path, open_run
     from rlhp.loop.checkpoints import Checkpoints
-    from rlhp.loop.plan import run_preset
+    from rlhp.readers.api import find_checkpoint, latest_reward_path, open_run
 
     rundir, cfg = open_run(args.run)
     if cfg.reward != "learned" or cfg.algo != "sac":
         raise SystemExit(f"error: {args.run} is not a learned-reward SAC run")
     if args.steps <= 0:
         raise SystemExit(f"error: --steps must be positive, got {args.steps}")
-    preset = run_preset(cfg)
+    preset = cfg.preset()
     if preset.normalize_for(cfg.algo):
         raise SystemExit("error: runs under VecNormalize are not supported here")
     ckpt = find_checkpoint(rundir.root, None)

@@ -85,8 +85,8 @@ def main() -> None:
     a = p.parse_args()
     if a.episodes < 1:
         raise SystemExit(f"--episodes must be positive, got {a.episodes}")
-    from rlhp.readers.api import load
     from rlhp.core.errors import RlhpError
+    from rlhp.readers.api import load
 
     try:
         model = load(a.reward_run).reward_model

@@ -23,10 +23,10 @@ def one(micro: int, pairs: int, batch: int, env_id: str) -> dict:
     import numpy as np
     import torch
 
-    from rlhp.reward.config import RewardFitConfig
+    from rlhp.core.segments import Segment
     from rlhp.envs.presets import get_preset
     from rlhp.reward import PreferenceData, make_reward_model
-    from rlhp.core.segments import Segment
+    from rlhp.reward.config import RewardFitConfig
 
     torch.set_num_threads(1)
     env = get_preset(env_id).make_env()

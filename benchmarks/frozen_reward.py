@@ -49,12 +49,11 @@ def main() -> None:
 
     from rlhp.agents.factory import make_agent
     from rlhp.readers.api import latest_reward_path, open_run
-    from rlhp.loop.plan import run_preset
 
     _, cfg = open_run(args.run)
     if cfg.reward != "learned":
         raise SystemExit(f"error: {args.run} is a true-reward run; it has no r̂ to hold fixed")
-    preset = run_preset(cfg)
+    preset = cfg.preset()
     steps = args.steps or cfg.steps
     seed = cfg.seed if args.seed is None else args.seed
     episodes = args.eval_episodes or cfg.eval_episodes

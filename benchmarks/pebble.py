@@ -32,14 +32,13 @@ from rlhp.agents.factory import make_agent
 from rlhp.config import TrainConfig
 from rlhp.loop.consumers import relabel_buffer
 from rlhp.reward import make_reward_model
-from rlhp.loop.plan import run_preset
 
 REPEATS = 200
 
 
 def per_step_costs(env_id: str) -> dict:
     cfg = TrainConfig.for_env(env_id, method="pebble")
-    preset = run_preset(cfg)
+    preset = cfg.preset()
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     venv = DummyVecEnv([preset.make_env])

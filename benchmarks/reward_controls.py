@@ -58,9 +58,8 @@ def main() -> None:
 
     from rlhp.agents.factory import make_agent
     from rlhp.config import TrainConfig
-    from rlhp.loop.evaluation import evaluate
     from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
-    from rlhp.loop.plan import run_preset
+    from rlhp.loop.evaluation import evaluate
 
     class LabelReward(VecEnvWrapper):
         """Endless play (the env's own dones) paid ``info["label_reward"]``."""
@@ -76,7 +75,7 @@ def main() -> None:
     cfg = TrainConfig.for_env(
         args.env, algo=args.algo, show_game_ends=True, end_penalty=args.end_penalty
     )
-    preset = run_preset(cfg)  # refuses an env without endless play, as the option does
+    preset = cfg.preset()  # refuses an env without endless play, as the option does
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
 

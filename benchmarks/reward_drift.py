@@ -35,10 +35,10 @@ def main() -> None:
 
     import torch
 
-    from rlhp.readers.api import find_checkpoint, load_reward_model
+    from rlhp.core.errors import RlhpError
     from rlhp.loop.checkpoints import Checkpoints
     from rlhp.loop.consumers import buffered_steps
-    from rlhp.core.errors import RlhpError
+    from rlhp.readers.api import find_checkpoint, load_reward_model
 
     torch.set_num_threads(1)
     result: dict = {"runs": {}, "sample": args.sample, "machine": machine()}

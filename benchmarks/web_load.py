@@ -36,8 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from common import machine
-from rlhp.envs.presets import get_preset
 from rlhp.core.segments import Segment
+from rlhp.envs.presets import get_preset
 from rlhp.store import Store
 from rlhp.web.clips import PRIORITY_NOW, ClipRenderer
 

@@ -555,10 +555,9 @@ def test_show_game_ends_is_an_option_of_endless_learned_runs(tmp_path, capsys) -
 
 def test_end_penalty_is_an_option_of_the_games_only(tmp_path, capsys) -> None:
     from rlhp.cli import main
-    from rlhp.loop.plan import run_preset
 
     cfg = TrainConfig.for_env(MINATAR, end_penalty=-1.0)
-    wrap = run_preset(cfg).wrap
+    wrap = cfg.preset().wrap
     assert wrap is not None and wrap.keywords["end_penalty"] == -1.0  # type: ignore[attr-defined]
     assert PRESETS[MINATAR].wrap.keywords["end_penalty"] == -10.0  # type: ignore[union-attr]
     run_dir = tmp_path / "run"

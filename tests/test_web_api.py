@@ -771,3 +771,20 @@ def test_undo_takes_back_your_own_last_answer_within_the_window(run_dir: Path) -
         assert status == 409 and "too late" in reply["error"]
     finally:
         server.stop()
+
+
+def test_clips_are_rendered_with_the_runs_own_preset(tmp_path: Path) -> None:
+    """The page makes its clip env from the run's config (its choices over the task's preset),
+    and from the task's own preset where the directory has no config (imported labels)."""
+    from rlhp.config import TrainConfig
+
+    run_dir = tmp_path / "run"
+    make_run(run_dir, env_id="MinAtar/Breakout-v1")
+    server = LabelServer(run_dir, clip_size=64)
+    try:
+        assert server.renderer.presets("MinAtar/Breakout-v1").wrap.keywords["end_penalty"] == -10.0
+        TrainConfig(env_id="MinAtar/Breakout-v1", end_penalty=-2.5).save(run_dir / "config.json")
+        preset = server.renderer.presets("MinAtar/Breakout-v1")
+        assert preset.wrap.keywords["end_penalty"] == -2.5
+    finally:
+        server.stop()

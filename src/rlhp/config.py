@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -10,7 +11,7 @@ from typing import Any
 from rlhp.agents.factory import ALGORITHMS as ALGOS
 from rlhp.core.errors import RlhpError
 from rlhp.core.options import TASK, at_least, fixed, flag_of, option, option_of
-from rlhp.envs.presets import PRESETS
+from rlhp.envs.presets import PRESETS, EnvPreset, get_preset
 from rlhp.feedback.selection import SELECTORS
 from rlhp.feedback.teachers import CROWD_PREFIX, RANKING_TEACHERS, SIMULATED_TEACHERS, parse_crowd
 from rlhp.reward.config import RewardFitConfig
@@ -66,6 +67,12 @@ def _initial_labels(value: int | float) -> dict[str, Any]:
     if isinstance(value, float):
         return {"initial_label_fraction": value}
     return {"initial_labels": value}
+
+
+def _plays_endlessly(preset: EnvPreset) -> bool:
+    # The pixel presets' wrappers (rlhp.envs.pixels) hide a game's end and penalise it for teachers.
+    wrap = preset.wrap
+    return isinstance(wrap, functools.partial) and "end_penalty" in wrap.keywords
 
 
 @dataclass
@@ -418,6 +425,35 @@ class TrainConfig:
         """A config for ``env_id`` from the values ``given``; ``None`` is a value not given (the
         task's own)."""
         return cls(env_id=env_id, **{k: v for k, v in given.items() if v is not None})
+
+    def preset(self) -> EnvPreset:
+        """The env preset of this run: the task's, with the run's own choices put over it
+        (envs, segment length, label rate, learning starts, a game end's cost)."""
+        preset = get_preset(self.env_id)
+        overrides: dict[str, Any] = {}
+        n_envs = self.n_envs if self.n_envs is not None else preset.algo_n_envs.get(self.algo)
+        if n_envs is not None:
+            overrides["n_envs"] = n_envs
+        if self.segment_steps is not None:
+            overrides["segment_steps"] = self.segment_steps
+        if self.label_rate_c is not None:
+            overrides["label_rate_c"] = self.label_rate_c
+        if self.learning_starts is not None:
+            algos = dict(preset.algo_kwargs)
+            algos[self.algo] = {**algos.get(self.algo, {}), "learning_starts": self.learning_starts}
+            overrides["algo_kwargs"] = algos
+        if self.show_game_ends and not _plays_endlessly(preset):
+            raise RlhpError(
+                f"--show-game-ends: {self.env_id} has no endless play whose ends to show"
+            )
+        if self.end_penalty is not None:
+            wrap = preset.wrap
+            if not _plays_endlessly(preset):
+                raise RlhpError(f"--end-penalty: {self.env_id} has no game end to penalise")
+            assert isinstance(wrap, functools.partial)
+            keywords = {**wrap.keywords, "end_penalty": float(self.end_penalty)}
+            overrides["wrap"] = functools.partial(wrap.func, *wrap.args, **keywords)
+        return preset.with_overrides(**overrides) if overrides else preset
 
     def apply_ablation(self) -> TrainConfig:
         """The paper's ablations (§3.3) as switches of the same system."""

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 
@@ -14,7 +12,7 @@ from rlhp.agents.exploration import check_obs_size
 from rlhp.agents.factory import check_action_space, resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
-from rlhp.envs.presets import EnvPreset, get_preset
+from rlhp.envs.presets import EnvPreset
 from rlhp.feedback.demos import Demos
 from rlhp.feedback.teachers import Crowd, Teacher
 from rlhp.loop.parts import run_teacher
@@ -34,39 +32,6 @@ class Plan:
     run_dir: Path
     resume: bool
     teacher: Teacher | Crowd | None
-
-
-def _plays_endlessly(preset: EnvPreset) -> bool:
-    # The pixel presets' wrappers (rlhp.envs.pixels) hide a game's end and penalise it for teachers.
-    wrap = preset.wrap
-    return isinstance(wrap, functools.partial) and "end_penalty" in wrap.keywords
-
-
-def run_preset(cfg: TrainConfig) -> EnvPreset:
-    """The env preset of a run: the task's, with the run's own choices put over it."""
-    preset = get_preset(cfg.env_id)
-    overrides: dict[str, Any] = {}
-    n_envs = cfg.n_envs if cfg.n_envs is not None else preset.algo_n_envs.get(cfg.algo)
-    if n_envs is not None:
-        overrides["n_envs"] = n_envs
-    if cfg.segment_steps is not None:
-        overrides["segment_steps"] = cfg.segment_steps
-    if cfg.label_rate_c is not None:
-        overrides["label_rate_c"] = cfg.label_rate_c
-    if cfg.learning_starts is not None:
-        algos = dict(preset.algo_kwargs)
-        algos[cfg.algo] = {**algos.get(cfg.algo, {}), "learning_starts": cfg.learning_starts}
-        overrides["algo_kwargs"] = algos
-    if cfg.show_game_ends and not _plays_endlessly(preset):
-        raise RlhpError(f"--show-game-ends: {cfg.env_id} has no endless play whose ends to show")
-    if cfg.end_penalty is not None:
-        wrap = preset.wrap
-        if not _plays_endlessly(preset):
-            raise RlhpError(f"--end-penalty: {cfg.env_id} has no game end to penalise")
-        assert isinstance(wrap, functools.partial)
-        keywords = {**wrap.keywords, "end_penalty": float(cfg.end_penalty)}
-        overrides["wrap"] = functools.partial(wrap.func, *wrap.args, **keywords)
-    return preset.with_overrides(**overrides) if overrides else preset
 
 
 def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
@@ -98,7 +63,7 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
             )
         if seeded != cfg.env_id:
             raise RlhpError(f"{rundir.root} holds imported labels of {seeded}, not {cfg.env_id}")
-    preset = run_preset(cfg)
+    preset = cfg.preset()
     resolve_device(cfg.device, preset)  # --device cuda without a GPU: refused here, not later
     if preset.segment_steps > preset.horizon:
         raise RlhpError(

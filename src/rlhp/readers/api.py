@@ -35,7 +35,6 @@ from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import EnvPreset
 from rlhp.loop.checkpoints import Checkpoints, RunState
-from rlhp.loop.plan import run_preset
 from rlhp.reward import RewardModel, make_reward_model
 from rlhp.store import Store
 from rlhp.store.rundir import RunDir
@@ -132,7 +131,7 @@ def load_reward_model(run_dir: str | Path, model_path: str | Path | None = None)
     """
     rundir, cfg = open_run(run_dir)
     path = Path(model_path) if model_path is not None else _latest_reward_path(rundir, cfg)
-    return _run_reward_model(cfg, run_preset(cfg), path)
+    return _run_reward_model(cfg, cfg.preset(), path)
 
 
 def _run_reward_model(cfg: TrainConfig, preset: EnvPreset, path: Path) -> RewardModel:
@@ -200,7 +199,7 @@ def load(run_dir: str | Path, checkpoint: int | None = None) -> LoadedRun:
     """
     rundir, cfg = open_run(run_dir)
     ckpt = find_checkpoint(rundir.root, checkpoint)
-    preset = run_preset(cfg)
+    preset = cfg.preset()
     try:
         state = RunState.from_json((ckpt / Checkpoints.STATE).read_text())
         env_steps = state.env_steps
@@ -244,7 +243,7 @@ class LearnedReward(gym.Wrapper):
         super().__init__(env)
         rundir, cfg = open_run(run_dir)
         path = Path(model_path) if model_path is not None else _latest_reward_path(rundir, cfg)
-        preset = run_preset(cfg)
+        preset = cfg.preset()
         self._expect_spaces(preset, env)
         self.reward_model = _reward_model(
             cfg, preset, env.observation_space, env.action_space, path

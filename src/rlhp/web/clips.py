@@ -26,6 +26,7 @@ import os
 import queue
 import re
 import threading
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,6 +36,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from rlhp.core.segments import Segment
+from rlhp.envs.presets import EnvPreset, get_preset
 from rlhp.envs.rendering import choose_gl_backend
 
 log = logging.getLogger(__name__)
@@ -230,6 +232,8 @@ class ClipRenderer:
     Args:
         run_dir: the run directory; clips go to ``run_dir/clips/``.
         env_id: the Gymnasium id of the run's task (needed to replay MuJoCo states).
+        presets: the preset of an env id as the run made its envs (the run's own choices over
+            the task's); by default the task's own.
         size: width and height of a rendered frame in pixels.
         max_frames: at most this many frames per clip (longer segments are sampled evenly).
         jpeg_quality: JPEG quality of the sprite sheets.
@@ -242,7 +246,9 @@ class ClipRenderer:
         size: int = 256,
         max_frames: int = 60,
         jpeg_quality: int = 85,
+        presets: Callable[[str], EnvPreset] = get_preset,
     ) -> None:
+        self.presets = presets
         self.clips_dir = Path(run_dir) / CLIPS_DIR
         self.clips_dir.mkdir(parents=True, exist_ok=True)
         self.env_id = env_id
@@ -372,11 +378,9 @@ class ClipRenderer:
         return self._env
 
     def _make_env(self) -> Any:
-        from rlhp.envs.presets import get_preset
-
         choose_gl_backend()
         assert self.env_id is not None  # _state_env asks only when it is known
-        preset = get_preset(self.env_id)
+        preset = self.presets(self.env_id)
         sized = preset.with_overrides(
             env_kwargs={**preset.env_kwargs, "width": self.size, "height": self.size}
         )

@@ -24,6 +24,7 @@ keep-alive connections after :data:`KEEP_ALIVE_SECONDS`.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import re
@@ -37,10 +38,13 @@ from urllib.parse import quote
 
 import uvicorn
 
+from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
+from rlhp.envs.presets import EnvPreset, get_preset
 from rlhp.reward.reliability import labeller_table
 from rlhp.store import Query, Store
 from rlhp.store.notices import Notices
+from rlhp.store.rundir import RunDir
 from rlhp.web.app import MAX_BODY_BYTES, build_app
 from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
 from rlhp.web.invitations import Invitations
@@ -118,7 +122,11 @@ class LabelServer:
         self.render_ahead = int(render_ahead)
         self.policy_clip_seconds = float(policy_clip_seconds)
         self.renderer = ClipRenderer(
-            self.run_dir, self._env_id(), size=clip_size, max_frames=max_frames
+            self.run_dir,
+            self._env_id(),
+            size=clip_size,
+            max_frames=max_frames,
+            presets=self._run_preset,
         )
         try:
             self._http = HttpService(host, port)
@@ -202,6 +210,16 @@ class LabelServer:
     def _env_id(self) -> str | None:
         info = self.notices.info()
         return info.env_id if info else None
+
+    def _run_preset(self, env_id: str) -> EnvPreset:
+        """The preset the run made its envs with (its config's choices over the task's), or
+        the task's own where the directory has no config of that env (imported labels)."""
+        config = RunDir(self.run_dir).config
+        try:
+            cfg = TrainConfig.from_dict(json.loads(config.read_text()))
+        except (OSError, ValueError, TypeError):
+            return get_preset(env_id)
+        return cfg.preset() if cfg.env_id == env_id else get_preset(env_id)
 
     def _refresh_env_id(self) -> None:
         # The trainer may write env_id after the server started (``rlhp label`` before training).
@@ -397,8 +415,6 @@ def page_instructions(run_dir: Path, env_id: str | None) -> str:
         with open(custom, encoding="utf-8", errors="replace") as f:
             return f.read(MAX_INSTRUCTIONS_BYTES).strip()
     if env_id:
-        from rlhp.envs.presets import get_preset
-
         try:
             return get_preset(env_id).instructions
         except RlhpError:
