@@ -20,6 +20,7 @@ Format (``.npz``, NumPy's zip of arrays): ``env_id``, ``episodes`` (a count), an
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -140,7 +141,14 @@ class Demos:
         return out
 
 
-def behaviour_cloning(agent: Any, demos: Demos, normalizer: Any, epochs: int, seed: int) -> float:
+def behaviour_cloning(
+    agent: Any,
+    demos: Demos,
+    normalizer: Any,
+    epochs: int,
+    seed: int,
+    progress: Callable[[int, int], None] | None = None,
+) -> float:
     """Maximum-likelihood training of ``agent``'s policy on the demonstrated actions; returns
     the last epoch's mean negative log-likelihood. PPO, A2C, TRPO (their policy's
     ``evaluate_actions``) and SAC (its actor's squashed Gaussian) are supported.
@@ -167,7 +175,9 @@ def behaviour_cloning(agent: Any, demos: Demos, normalizer: Any, epochs: int, se
     policy.set_training_mode(True)
     actor = getattr(agent, "actor", None)
     optimizer = actor.optimizer if actor is not None else policy.optimizer
-    for _ in range(epochs):
+    for epoch in range(epochs):
+        if progress is not None:
+            progress(epoch, epochs)
         order = rng.permutation(len(obs))
         losses = []
         for start in range(0, len(obs), batch):

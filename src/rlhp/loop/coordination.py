@@ -160,6 +160,7 @@ class SyncCoordinator(Coordinator):
             self.server.stop()
 
     def initial(self, env_steps: int) -> None:
+        self.bar.waiting(f"asking for the first {self.schedule.initial} labels")
         self.round(env_steps, epochs=self.cfg.fit.pretrain_epochs)
 
     def before_rollout(self, env_steps: int) -> None:

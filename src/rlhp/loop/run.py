@@ -228,6 +228,7 @@ class Run:
         steps = self._initial_steps()
         env = self.reward_env
         if env.env_steps + env.num_envs <= steps:
+            self.bar.waiting(f"the random policy's first {steps} steps, for the first labels")
             warmup.play(env, random_policy(self.preset, self.cfg.seed), steps)
         self.state.env_steps = env.env_steps
         self.bar.steps(self.state.env_steps)
@@ -253,6 +254,7 @@ class Run:
         assert self.model is not None
         env = self.reward_env
         env.set_reward_fn(StateEntropyReward(warmup.obs_size(env.observation_space)))
+        self.bar.waiting("pre-training on a state-entropy reward")
         try:
             self._learn(max(self.cfg.pretrain_steps, self._initial_steps()))
         finally:
@@ -267,7 +269,14 @@ class Run:
         cfg = self.cfg
         normalizer = self.train_env if isinstance(self.train_env, VecNormalize) else None
         demos = Demos.open(cfg.demos or "")
-        return behaviour_cloning(self.agent, demos, normalizer, cfg.bc_epochs, cfg.seed)
+        return behaviour_cloning(
+            self.agent,
+            demos,
+            normalizer,
+            cfg.bc_epochs,
+            cfg.seed,
+            lambda done, passes: self.bar.waiting(f"behaviour cloning: pass {done + 1}/{passes}"),
+        )
 
     def _new_reward_version(self) -> None:
         assert self.model is not None
@@ -289,6 +298,7 @@ class Run:
         """True returns of the policy (deterministic unless ``eval_deterministic`` is off) on
         fresh seeds; a row of the curve."""
         seed = eval_seed(self.cfg.seed, self.state.evals)
+        self.bar.waiting(f"evaluating on the true reward: {episodes} episodes")
         started = time.time()
         returns = evaluate(self.preset, self.act, episodes, seed)
         self.state.eval_seconds += time.time() - started
