@@ -16,6 +16,7 @@ from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
 from rlhp.feedback.schedule import LabelSchedule
 from rlhp.loop.consumers import reset_critic
+from rlhp.loop.parts import label_schedule
 from rlhp.loop.plan import plan_run
 from rlhp.loop.run import Run
 from rlhp.reward import make_reward_model
@@ -99,14 +100,15 @@ def test_uniform_schedule_spreads_the_labels_evenly():
 
 
 def test_initial_labels_as_a_number_or_a_share_of_the_budget(tmp_path, capsys):
-    from rlhp.cli import build_parser, config_from_args, main
+    from rlhp.cli import build_parser, main
+    from rlhp.cli.train import config_from_args
     from rlhp.envs.presets import PRESETS
 
     def initial(env, *extra):
         args = build_parser().parse_args(["train", "--env", env, *extra])
         cfg = config_from_args(args)
         cfg.validate()
-        return LabelSchedule.for_run(cfg, PRESETS[env]).initial
+        return label_schedule(cfg, PRESETS[env]).initial
 
     assert initial("Hopper-v5", "--labels", "200") == 50  # the paper's 25%
     assert initial("Hopper-v5", "--labels", "200", "--initial-labels", "50%") == 100
@@ -152,7 +154,8 @@ def test_pebble_method_brings_its_settings_and_options_still_win():
 
 
 def test_reward_net_options_override_the_method_one_setting_at_a_time(capsys):
-    from rlhp.cli import build_parser, config_from_args
+    from rlhp.cli import build_parser
+    from rlhp.cli.train import config_from_args
 
     def config(*extra):
         args = build_parser().parse_args(["train", "--env", "HalfCheetah-v5", *extra])
