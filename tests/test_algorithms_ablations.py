@@ -23,6 +23,7 @@ def tiny(tmp_path, **kw) -> TrainConfig:
     return cfg
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["a2c", "trpo", "sac"])
 def test_each_algorithm_trains_on_the_learned_reward(tmp_path, algo):
     summary = train(tiny(tmp_path, algo=algo))
@@ -33,6 +34,7 @@ def test_each_algorithm_trains_on_the_learned_reward(tmp_path, algo):
     assert policy.stat().st_size > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ablation", ABLATIONS)
 def test_each_ablation_changes_what_it_says(tmp_path, ablation):
     summary = train(tiny(tmp_path, ablation=ablation))
@@ -82,6 +84,7 @@ def test_each_mujoco_preset_builds_each_algorithm_with_its_values(env_id, algo):
         venv.close()
 
 
+@pytest.mark.slow
 def test_a_resumed_sac_run_gets_its_replay_buffer_back(tmp_path):
     from rlhp.loop.plan import plan_run
     from rlhp.loop.run import Run
@@ -111,6 +114,7 @@ def test_each_algorithm_runs_as_many_envs_as_its_tuned_values(tmp_path, algo, n_
     assert plan_run(cfg, resume=False).preset.n_envs == expected
 
 
+@pytest.mark.slow
 def test_the_reward_changes_only_between_rollouts(tmp_path):
     """An on-policy rollout's advantages come from one reward model, however often it refits."""
     from rlhp.loop.plan import plan_run

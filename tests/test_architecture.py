@@ -152,6 +152,7 @@ def test_the_layers_contract_holds_and_catches_an_import_from_below(tmp_path):
         assert broken.returncode != 0 and "BROKEN" in broken.stdout, (module, broken.stdout[-1000:])
 
 
+@pytest.mark.slow
 def test_a_version_1_run_killed_mid_run_resumes_under_this_code(tmp_path):
     """tests/data/v1-run-killed: written by the version-1 code (Pendulum-v1, --sync, 12,000
     steps, 40 labels), SIGKILLed after its checkpoint at 4,000 steps, its store's WAL unmerged.

@@ -76,6 +76,7 @@ def finished_run(tmp_path_factory):
         (["--env", "Pendulum-v1", "--ablation", "everything"], "unknown --ablation"),
     ],
 )
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):
     run_dir = tmp_path / "run"
     proc = rlhp("train", *args, "--run-dir", str(run_dir), "--no-progress")
@@ -83,6 +84,7 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):
     assert not run_dir.exists()
 
 
+@pytest.mark.slow
 def test_existing_run_is_not_overwritten(finished_run):
     before = digest(finished_run)
     proc = rlhp("train", "--env", "Pendulum-v1", "--run-dir", str(finished_run), "--no-progress")
@@ -90,6 +92,7 @@ def test_existing_run_is_not_overwritten(finished_run):
     assert digest(finished_run) == before
 
 
+@pytest.mark.slow
 def test_resume_from_another_env_is_refused(finished_run):
     before = digest(finished_run)
     proc = rlhp("train", "--env", "HalfCheetah-v5", "--resume", "--run-dir", str(finished_run))
@@ -97,6 +100,7 @@ def test_resume_from_another_env_is_refused(finished_run):
     assert digest(finished_run) == before
 
 
+@pytest.mark.slow
 def test_resume_of_a_newer_schema_is_refused(finished_run, tmp_path):
     import shutil
 
@@ -111,11 +115,13 @@ def test_resume_of_a_newer_schema_is_refused(finished_run, tmp_path):
     assert digest(copy) == before
 
 
+@pytest.mark.slow
 def test_resume_of_a_missing_run_is_refused(tmp_path):
     proc = rlhp("train", "--env", "Pendulum-v1", "--resume", "--run-dir", str(tmp_path / "nothing"))
     assert_one_line_error(proc, "not an rlhp run directory")
 
 
+@pytest.mark.slow
 def test_teacher_callable_that_raises(tmp_path):
     (tmp_path / "my_teacher.py").write_text(
         "def judge(left, right):\n    raise RuntimeError('the teacher fell asleep')\n"

@@ -77,6 +77,7 @@ def finish(run_dir: Path) -> dict:
     return json.loads((run_dir / "summary.json").read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2])
 def test_sigkill_of_the_whole_run_at_a_random_moment_then_resume(tmp_path, seed):
     run_dir = tmp_path / "run"
@@ -97,6 +98,7 @@ def test_sigkill_of_the_whole_run_at_a_random_moment_then_resume(tmp_path, seed)
     assert summary["labels_used"] <= LABELS and len(after) <= LABELS
 
 
+@pytest.mark.slow
 def test_killing_the_main_process_leaves_no_orphan_worker(tmp_path):
     run_dir = tmp_path / "run"
     proc = start(run_dir)
@@ -110,6 +112,7 @@ def test_killing_the_main_process_leaves_no_orphan_worker(tmp_path):
     assert summary["env_steps"] <= STEPS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("worker", ["fitter", "labeller"])
 def test_a_worker_killed_by_a_signal_is_restarted(tmp_path, worker):
     run_dir = tmp_path / "run"
@@ -127,6 +130,7 @@ def test_a_worker_killed_by_a_signal_is_restarted(tmp_path, worker):
     assert before <= labels_in(run_dir)
 
 
+@pytest.mark.slow
 def test_a_worker_that_raises_stops_the_run_with_its_message(tmp_path):
     teacher = tmp_path / "flaky_teacher.py"
     teacher.write_text(
@@ -153,6 +157,7 @@ def test_a_worker_that_raises_stops_the_run_with_its_message(tmp_path):
     assert log.startswith("Traceback") and "out of patience" in log
 
 
+@pytest.mark.slow
 def test_ctrl_c_checkpoints_and_exits(tmp_path):
     run_dir = tmp_path / "run"
     proc = start(run_dir)
@@ -167,6 +172,7 @@ def test_ctrl_c_checkpoints_and_exits(tmp_path):
     assert summary["env_steps"] <= STEPS
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
 def test_workers_keep_off_the_policys_cpu_even_after_a_restart(tmp_path):
     from rlhp.config import TrainConfig

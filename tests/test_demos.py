@@ -92,6 +92,7 @@ def test_a_run_with_demonstrations_clones_them_and_prefers_their_clips(tmp_path)
     assert demo_return > initial_return
 
 
+@pytest.mark.slow
 def test_after_cloning_the_observation_statistics_stay_the_demonstrations(tmp_path):
     """The clone acts on observations normalised with the demonstrations' statistics; were
     they to run on, the agent's own first states would change what the clone sees."""

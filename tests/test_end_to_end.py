@@ -3,10 +3,13 @@
 import csv
 import json
 
+import pytest
+
 from rlhp.config import TrainConfig
 from rlhp.loop.run import train
 
 
+@pytest.mark.slow
 def test_short_run_beats_random_on_true_reward(tmp_path):
     cfg = TrainConfig(
         env_id="HalfCheetah-v5",

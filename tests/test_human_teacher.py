@@ -13,6 +13,7 @@ import urllib.request
 from urllib.parse import urlsplit
 
 import psutil
+import pytest
 
 from rlhp.store import Store
 
@@ -28,6 +29,7 @@ def _request(url: str, token: str, body: dict | None = None) -> tuple[int, dict 
         return resp.status, (json.loads(raw) if raw else None)
 
 
+@pytest.mark.slow
 def test_a_person_on_the_page_teaches_the_run(tmp_path):
     run_dir = tmp_path / "run"
     labels = 12
@@ -99,6 +101,7 @@ def test_a_person_on_the_page_teaches_the_run(tmp_path):
     assert summary["teacher"] == "human" and summary["env_steps"] <= 4000
 
 
+@pytest.mark.slow
 def test_a_port_in_use_stops_the_run_with_a_clear_error(tmp_path):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -73,6 +73,7 @@ def _random_pendulum_segments():
     return env, segments
 
 
+@pytest.mark.slow
 def test_the_fitter_finds_the_labeller_who_answers_at_random(tmp_path):
     env, segments = _random_pendulum_segments()
     rng = np.random.default_rng(2)
@@ -127,6 +128,7 @@ def test_a_fitter_forgets_a_label_that_was_taken_back(tmp_path):
         assert not fitter.has_new_labels()
 
 
+@pytest.mark.slow
 def test_a_crowd_shares_the_queries_and_its_random_member_is_found(tmp_path):
     env, segments = _random_pendulum_segments()
     crowd = make_teacher("crowd:oracle,oracle,random", np.random.default_rng(0))
@@ -179,6 +181,7 @@ def test_crowd_options_are_checked(teacher, extra, message):
         cfg.validate()
 
 
+@pytest.mark.slow
 def test_a_crowd_trains_and_rlhp_label_status_shows_each_member(tmp_path, capsys):
     from rlhp.cli import main
 

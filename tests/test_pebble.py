@@ -196,6 +196,7 @@ def _query_steps(run_dir):
     return first, starts
 
 
+@pytest.mark.slow
 def test_pretraining_feeds_the_first_queries(tmp_path):
     """With --pretrain-steps the first queries are asked after the pre-training, over its
     segments (later than any the random policy would have made), and the agent had learned on
@@ -220,6 +221,7 @@ def test_pretraining_feeds_the_first_queries(tmp_path):
     assert np.mean(np.array(starts_pre) >= random_steps) > 0.5
 
 
+@pytest.mark.slow
 def test_the_return_scale_learnt_in_pretraining_is_not_kept_for_r_hat(tmp_path):
     """VecNormalize's return statistics after pre-training are r̂'s alone: they have counted
     only the steps after it."""
@@ -237,6 +239,7 @@ def test_the_return_scale_learnt_in_pretraining_is_not_kept_for_r_hat(tmp_path):
     assert 1_000 < counted < run.state.env_steps - 3_000
 
 
+@pytest.mark.slow
 def test_a_pebble_sac_run_ends_with_every_stored_transition_on_the_final_reward(tmp_path):
     cfg = TrainConfig.for_env(
         "Pendulum-v1", method="pebble", steps=3_000, labels=20, pretrain_steps=1_000,

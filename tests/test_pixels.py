@@ -430,6 +430,7 @@ def test_atari_and_minatar_start_with_no_other_option() -> None:
     assert mujoco.fit.micro_batch is None and mujoco.eval_deterministic
 
 
+@pytest.mark.slow
 def test_short_minatar_run_learns_a_reward_that_beats_chance(tmp_path: Path) -> None:
     # Few, short fits (a CNN fit step is the cost here), on the run's real segments.
     fit = RewardFitConfig(batch_size=16, max_steps_per_fit=15, pretrain_epochs=40)
@@ -446,6 +447,7 @@ def test_short_minatar_run_learns_a_reward_that_beats_chance(tmp_path: Path) -> 
     assert seg.obs.dtype == np.uint8 and seg.obs.shape == (25, 4, 10, 10)
 
 
+@pytest.mark.slow
 def test_short_pong_run_trains_a2c_on_the_cnn_reward(tmp_path: Path) -> None:
     fit = RewardFitConfig(pretrain_epochs=2, epochs_per_fit=1, max_steps_per_fit=1, batch_size=4)
     cfg = TrainConfig.for_env(

@@ -72,6 +72,7 @@ def resume(run_dir: Path) -> subprocess.CompletedProcess:
 # -- SIGTERM ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sigterm_checkpoints_stops_the_workers_and_exits_143_then_resumes(tmp_path):
     run_dir = tmp_path / "run"
     proc = start(run_dir)
@@ -98,6 +99,7 @@ def test_sigterm_checkpoints_stops_the_workers_and_exits_143_then_resumes(tmp_pa
 # -- one writer per run directory ---------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_second_writer_on_a_run_directory_is_refused_with_the_holder(tmp_path):
     run_dir = tmp_path / "run"
     first = start(run_dir)
@@ -485,6 +487,7 @@ def test_progress_is_a_line_now_and_then_when_stderr_is_not_a_terminal():
         assert part in last, (part, last)
 
 
+@pytest.mark.slow
 def test_a_run_logged_to_a_file_shows_progress_lines(tmp_path):
     log = tmp_path / "stderr.log"
     with open(log, "w") as fh:
@@ -514,6 +517,7 @@ def beating(run_dir: Path, worker: str) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_a_stopped_worker_is_detected_and_restarted(tmp_path):
     limit = 15  # long enough that a busy machine (CI, or sweeps beside) does not trip it
     run_dir = tmp_path / "run"

@@ -53,6 +53,7 @@ def write_run(root: Path, name: str, curve: list[tuple[int, float]], **summary) 
     return run
 
 
+@pytest.mark.slow
 def test_normalised_score_by_hand(tmp_path: Path) -> None:
     true = {"reward": "true", "labels_budget": 0, "reward_val_accuracy": None}
     write_run(tmp_path, "t0", [(0, 10.0), (100, 100.0)], **true)
@@ -84,6 +85,7 @@ def test_normalised_score_by_hand(tmp_path: Path) -> None:
     assert all(p.exists() and p.stat().st_size > 1000 for p in result.figures)
 
 
+@pytest.mark.slow
 def test_a_peer_measured_on_another_task_version_does_not_move_the_scale(tmp_path: Path) -> None:
     # The baseline measured R_random = 10 on its task; a peer on another version saw 110.
     write_run(tmp_path, "t0", [(0, 10.0), (100, 110.0)], reward="true", labels_budget=0)
@@ -144,6 +146,7 @@ def real_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
+@pytest.mark.slow
 def test_report_of_real_runs(real_runs: Path, tmp_path: Path, capsys) -> None:
     runs, _ = find_runs([real_runs])
     assert {r.variant for r in runs} == {"true", "full"}
@@ -161,6 +164,7 @@ def test_report_of_real_runs(real_runs: Path, tmp_path: Path, capsys) -> None:
     assert float(rows["full"]["env_steps_per_second_mean"]) > 0
 
 
+@pytest.mark.slow
 def test_iqm_and_stratified_bootstrap_intervals_in_the_tables(tmp_path: Path) -> None:
     """Scores by hand: random 10, true 110, so a return of 10 + 100·s scores s. Task A's four
     learned seeds score 0, 0.2, 0.6 and 1.0: IQM (middle two) 0.4, mean 0.45."""
@@ -193,6 +197,7 @@ def test_iqm_and_stratified_bootstrap_intervals_in_the_tables(tmp_path: Path) ->
     assert [r["iqm_ci_low"] for r in again.rows] == [r["iqm_ci_low"] for r in result.rows]
 
 
+@pytest.mark.slow
 def test_labels_to_reach_the_goal(tmp_path: Path, capsys) -> None:
     """Scores s by hand (random 10, true 110): `full` scores 0.5, 0.95, 0.85, 0.92 at 100, 200,
     350 and 700 labels; 200 reaches 0.9 but 350 falls below it, so 0.9 takes 700 labels and 0.8
@@ -255,6 +260,7 @@ def test_intervals_over_several_tasks_do_not_depend_on_numpys_global_state() -> 
     assert np.random.random() == after, "the global generator is given back as it was"
 
 
+@pytest.mark.slow
 def test_each_algorithm_is_scored_against_its_own_true_reward_runs(tmp_path: Path) -> None:
     # PPO's baseline reaches 110, SAC's 210: a SAC run at 110 is at 0.5 of its own agent's.
     true = {"reward": "true", "labels_budget": 0, "reward_val_accuracy": None}

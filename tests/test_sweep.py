@@ -188,6 +188,7 @@ def test_shipped_specs_parse() -> None:
     assert sizes["paper-mujoco"] == 8 * 4 * 5
 
 
+@pytest.mark.slow
 def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) -> None:
     spec = parse_spec(
         tiny_spec({"InvertedPendulum-v5": {"steps": 2000}, "NoSuchEnv-v0": {"steps": 2000}})
@@ -246,6 +247,7 @@ def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) ->
         archive([tmp_path / "report"], tmp_path / "none")
 
 
+@pytest.mark.slow
 def test_sweep_cli_dry_run_and_failure_exit_code(tmp_path: Path, capsys) -> None:
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text(json.dumps(tiny_spec({"NoSuchEnv-v0": {"steps": 100}}, ["full"])))
@@ -258,6 +260,7 @@ def test_sweep_cli_dry_run_and_failure_exit_code(tmp_path: Path, capsys) -> None
     assert main(["sweep", str(tmp_path / "missing.yaml")]) == 2
 
 
+@pytest.mark.slow
 def test_cell_file_is_written_before_the_run_starts(tmp_path: Path) -> None:
     # A run that outlives its sweep (killed to free a core) must still be classed by its
     # variant, so cell.json is there while the run is going, not only once it ends.
@@ -284,6 +287,7 @@ def test_partly_run_cell_is_resumed(tmp_path: Path) -> None:
     assert cell.command(tmp_path)[-1] == "--resume"
 
 
+@pytest.mark.slow
 def test_sweep_on_local_ray_instance(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)

@@ -32,6 +32,7 @@ def fresh_id():
     gym.registry.pop(env_id, None)
 
 
+@pytest.mark.slow
 def test_a_module_env_id_trains_through_the_cli_in_async_mode(tmp_path):
     run_dir = tmp_path / "point"
     code = main(
@@ -45,6 +46,7 @@ def test_a_module_env_id_trains_through_the_cli_in_async_mode(tmp_path):
     assert summary["labels_used"] == TINY["labels"]
 
 
+@pytest.mark.slow
 def test_an_env_registered_only_in_the_callers_process_trains_in_async_mode(tmp_path, fresh_id):
     cfg = TrainConfig(env_id=fresh_id, run_dir=str(tmp_path / "run"), progress=False, **TINY)
     assert not cfg.sync

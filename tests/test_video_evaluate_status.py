@@ -95,6 +95,7 @@ def inverted_pendulum(tmp_path_factory) -> Path:
 # -- video --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_video_of_a_classic_control_task_has_one_frame_per_step(pendulum, tmp_path, capsys):
     one = tmp_path / "one-episode.mp4"
     code, out, err = run_main(capsys, "video", str(pendulum), "--episodes", "1", "--out", str(one))
@@ -117,6 +118,7 @@ def test_video_of_a_classic_control_task_has_one_frame_per_step(pendulum, tmp_pa
     assert decoded_frames(both)[0] == 240
 
 
+@pytest.mark.slow
 def test_video_of_a_mujoco_task_and_of_an_older_checkpoint(
     inverted_pendulum, pendulum, tmp_path, capsys
 ):
@@ -179,6 +181,7 @@ def test_evaluate_reproduces_the_final_evaluation(pendulum, capsys):
     assert "mean" in out and len(out.strip().splitlines()) == 2 + 3 + 1
 
 
+@pytest.mark.slow
 def test_a_longer_run_is_the_same_run_up_to_the_shorter_runs_end(tmp_path):
     # Hopper with PPO (VecNormalize's statistics included): a run of 1,024 steps and one of
     # 2,048 that evaluates on another schedule hold the same policy at step 1,024. So runs of
@@ -268,6 +271,7 @@ def test_status_of_an_unfinished_true_reward_run_counts_its_evaluated_steps(tmp_
     assert status["steps_per_second"] > 0
 
 
+@pytest.mark.slow
 def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
     run_dir = tmp_path / "live"
     proc = subprocess.Popen(
@@ -322,6 +326,7 @@ def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
         proc.wait(30)
 
 
+@pytest.mark.slow
 def test_status_follows_a_sync_runs_steps_before_its_first_labels(tmp_path, capsys):
     # Pre-training comes before the first round: the steps must show without one (and before
     # the first evaluation or checkpoint, which also tell how far a run has come).
@@ -434,6 +439,7 @@ def test_load_reward_model_gives_one_saved_version_of_the_runs_r_hat(pendulum, t
         load_reward_model(tmp_path)
 
 
+@pytest.mark.slow
 def test_ppo_trained_on_the_learned_reward_beats_a_random_policy(pendulum):
     preset = get_preset("Pendulum-v1")
     venv = DummyVecEnv([lambda: rlhp.LearnedReward(preset.make_env(), pendulum)] * 4)
@@ -463,6 +469,7 @@ def test_import_rlhp_stays_cheap():
 # -- --video-every ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_video_every_writes_clips_and_changes_nothing_else(pendulum, tmp_path):
     run_dir = tmp_path / "with-videos"
     summary = train(TrainConfig(run_dir=str(run_dir), video_every=6000, **PENDULUM))
@@ -488,6 +495,7 @@ def test_video_every_writes_clips_and_changes_nothing_else(pendulum, tmp_path):
     assert curve(run_dir) == curve(pendulum)
 
 
+@pytest.mark.slow
 def test_video_every_without_a_renderer_warns_and_the_run_goes_on(tmp_path, monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "disable")  # Gymnasium reads it when it first renders
     cfg = TrainConfig(env_id="InvertedPendulum-v5", steps=1000, labels=10, sync=True,
@@ -502,6 +510,7 @@ def test_video_every_without_a_renderer_warns_and_the_run_goes_on(tmp_path, monk
 # -- bad input ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["video", "evaluate", "status"])
 def test_not_a_run_directory(tmp_path, command):
     proc = rlhp_cli(command, str(tmp_path))
@@ -540,6 +549,7 @@ def test_a_run_without_checkpoints(pendulum, tmp_path, capsys):
     "gl, message",
     [("disable", "cannot render InvertedPendulum-v5"), ("no-such-gl", "cannot render: ")],
 )
+@pytest.mark.slow
 def test_no_renderer(inverted_pendulum, tmp_path, gl, message):
     env = dict(os.environ, MUJOCO_GL=gl)
     proc = rlhp_cli("video", str(inverted_pendulum), "--out", str(tmp_path / "x.mp4"), env=env)

@@ -303,6 +303,7 @@ BAD_BODIES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("body", "expected"), BAD_BODIES)
 def test_malformed_answers_change_nothing(client: Client, body: bytes, expected: int) -> None:
     assert client.next("ann")[0] == 200
@@ -643,6 +644,7 @@ def test_openapi_describes_every_route(client: Client) -> None:
 
 @pytest.mark.skipif(shutil.which("st") is None and not Path(sys.executable).with_name("st").exists(),
                     reason="schemathesis is not installed (pip install schemathesis)")  # fmt: skip
+@pytest.mark.slow
 def test_fuzzing_the_openapi_description_finds_no_server_error(tmp_path: Path) -> None:
     make_run(tmp_path, n_queries=20)
     server = start_server(tmp_path)
@@ -664,6 +666,7 @@ def test_fuzzing_the_openapi_description_finds_no_server_error(tmp_path: Path) -
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_rlhp_label_serves_a_run_and_prints_its_url(run_dir: Path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",

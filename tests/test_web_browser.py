@@ -62,6 +62,7 @@ def open_page(playwright, url: str):
     return browser, page, errors
 
 
+@pytest.mark.slow
 def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
     playwright = pytest.importorskip("playwright.sync_api")
     from test_web_api import TOKEN, make_run
@@ -143,6 +144,7 @@ def clip_frames(page, n: int) -> list[int | None]:
     )
 
 
+@pytest.mark.slow
 def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
     """Issue 12: a query over four clips is shown as four clips playing in sync; the person
     orders them by keyboard (best first, = for a tie) and the tiers land in the store."""
