@@ -77,7 +77,7 @@ TABLE_COLUMNS = [
 
 
 @dataclass
-class Run:
+class RunRecord:
     """One finished run directory.
 
     Attributes:
@@ -145,7 +145,7 @@ def variant_of(summary: dict[str, Any]) -> str:
     return ",".join(changed) if changed else "full"
 
 
-def find_runs(dirs: Iterable[str | Path]) -> tuple[list[Run], list[Path]]:
+def find_runs(dirs: Iterable[str | Path]) -> tuple[list[RunRecord], list[Path]]:
     """Every finished run under ``dirs`` (searched recursively).
 
     Returns:
@@ -155,7 +155,7 @@ def find_runs(dirs: Iterable[str | Path]) -> tuple[list[Run], list[Path]]:
     Raises:
         RlhpError: if a directory does not exist.
     """
-    runs: dict[Path, Run] = {}
+    runs: dict[Path, RunRecord] = {}
     unfinished: set[Path] = set()
     for d in dirs:
         d = Path(d)
@@ -168,14 +168,14 @@ def find_runs(dirs: Iterable[str | Path]) -> tuple[list[Run], list[Path]]:
                 continue
             cell = _read_json(run_dir / "cell.json") or {}
             variant = str(cell.get("variant") or variant_of(summary))
-            runs[run_dir] = Run(run_dir, summary, variant, read_curve(run_dir / "evaluations.csv"))
+            runs[run_dir] = RunRecord(run_dir, summary, variant, read_curve(run_dir / "evaluations.csv"))
         for csv_path in d.rglob("evaluations.csv"):
             if not (csv_path.parent / "summary.json").exists():
                 unfinished.add(csv_path.parent.resolve())
     return [runs[p] for p in sorted(runs)], sorted(unfinished)
 
 
-def rename_variants(runs: Sequence[Run], renames: Mapping[str, str]) -> None:
+def rename_variants(runs: Sequence[RunRecord], renames: Mapping[str, str]) -> None:
     """Give the runs of each variant in ``renames`` the new name, in place.
 
     Raises:
@@ -214,10 +214,10 @@ class Group:
     line: str
     variant: str
     labels: int | None
-    runs: list[Run]
+    runs: list[RunRecord]
 
 
-def group_runs(runs: Sequence[Run]) -> list[Group]:
+def group_runs(runs: Sequence[RunRecord]) -> list[Group]:
     """Group runs by task (env, step budget) and line; true-reward baseline first in each task."""
     groups: dict[tuple[tuple[str, int], str], Group] = {}
     for run in runs:
@@ -232,7 +232,7 @@ def group_runs(runs: Sequence[Run]) -> list[Group]:
     return sorted(groups.values(), key=order)
 
 
-def _random_return(runs: Sequence[Run]) -> float:
+def _random_return(runs: Sequence[RunRecord]) -> float:
     """The random policy's return on a task: as the true-reward baseline measured it, else as
     all runs of the task did."""
     baseline = [r for r in runs if r.variant == TRUE_VARIANT]
@@ -293,7 +293,7 @@ def run_scores(groups: Sequence[Group]) -> dict[tuple[tuple[str, int], str], lis
     random_return: dict[tuple[str, int], float] = {}
     true_return: dict[tuple[str, int], float] = {}
     by_algo: dict[tuple[tuple[str, int], str | None], float] = {}
-    by_task: dict[tuple[str, int], list[Run]] = defaultdict(list)
+    by_task: dict[tuple[str, int], list[RunRecord]] = defaultdict(list)
     for g in groups:
         by_task[g.task].extend(g.runs)
         if g.labels is not None:
