@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from rlhp.readers.inspection import format_status, run_status
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``label`` subcommand."""
@@ -33,10 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _label(args: argparse.Namespace) -> int:
     if args.status:
-        from rlhp.readers.inspection import format_status, run_status
-
         print(format_status(run_status(args.run_dir)))
         return 0
+    # Deferred: the web stack (FastAPI, uvicorn) is loaded only by the command that serves.
     from rlhp.web.server import serve
 
     serve(args.run_dir, host=args.host, port=args.port, token=args.token,

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from rlhp.cli.args import add_run_arguments
 from rlhp.core.errors import RlhpError
+from rlhp.core.rng import fresh_seed
 from rlhp.loop.videos import (
     GIF_SECONDS,
     GIF_WIDTH,
@@ -16,6 +17,7 @@ from rlhp.loop.videos import (
     prepare_rendering,
     record,
 )
+from rlhp.readers.api import find_checkpoint, load, open_run
 from rlhp.store.rundir import RunDir
 
 
@@ -55,9 +57,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _video_command(args: argparse.Namespace) -> int:
-    from rlhp.core.rng import fresh_seed
-    from rlhp.readers.api import find_checkpoint, load, open_run
-
     if args.episodes is not None and args.episodes < 1:
         raise RlhpError(f"--episodes must be positive, got {args.episodes}")
     if args.seconds is not None and not args.seconds > 0:

@@ -11,6 +11,8 @@ import errno
 import os
 from pathlib import Path
 
+from rlhp.core.errors import RlhpError
+
 # The errors of a full, read-only or failing disk: reported as one line, not a traceback.
 DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS})
 
@@ -18,8 +20,6 @@ DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS})
 def refuse_existing(path: str | Path) -> Path:
     """``path`` as a Path, or :class:`RlhpError` if something is there already (the commands
     that write a file the user names never overwrite one)."""
-    from rlhp.core.errors import RlhpError
-
     path = Path(path)
     if path.exists():
         raise RlhpError(f"{path} exists; choose another --out")

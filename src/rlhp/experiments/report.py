@@ -168,7 +168,9 @@ def find_runs(dirs: Iterable[str | Path]) -> tuple[list[RunRecord], list[Path]]:
                 continue
             cell = _read_json(run_dir / "cell.json") or {}
             variant = str(cell.get("variant") or variant_of(summary))
-            runs[run_dir] = RunRecord(run_dir, summary, variant, read_curve(run_dir / "evaluations.csv"))
+            runs[run_dir] = RunRecord(
+                run_dir, summary, variant, read_curve(run_dir / "evaluations.csv")
+            )
         for csv_path in d.rglob("evaluations.csv"):
             if not (csv_path.parent / "summary.json").exists():
                 unfinished.add(csv_path.parent.resolve())

@@ -150,6 +150,7 @@ class SyncCoordinator(Coordinator):
 
     def start(self) -> None:
         if self.asker.teacher is None:  # people: the labelling page in this process
+            # Deferred: the web stack (FastAPI, uvicorn) is loaded only by runs people label.
             from rlhp.web.server import LabelServer
 
             self.server = LabelServer(self.rundir.root, host=self.host, port=self.port).start()
@@ -230,7 +231,7 @@ class AsyncCoordinator(Coordinator):
             self._wait_for_server(token)
 
     def _wait_for_server(self, token: str) -> None:
-        from rlhp.web.server import page_url
+        from rlhp.web.server import page_url  # deferred, as above
 
         assert self.workers is not None
         deadline = time.time() + SERVER_START_SECONDS

@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from rlhp.core.errors import RlhpError
+from rlhp.core.rng import seeded_draws
+from rlhp.envs.rendering import choose_gl_backend
 from rlhp.envs.wrappers import aim_at_robot
 
 if TYPE_CHECKING:
@@ -183,8 +185,6 @@ def env_fps(env: Any) -> float:
 def prepare_rendering() -> None:
     """Choose a headless OpenGL backend for MuJoCo (EGL, else OSMesa) unless ``MUJOCO_GL`` says
     one, and have pygame draw off-screen where there is no display; one-line errors."""
-    from rlhp.envs.rendering import choose_gl_backend
-
     choose_gl_backend()
     try:
         import mujoco  # noqa: F401  (it refuses an unknown MUJOCO_GL when imported)
@@ -282,8 +282,6 @@ def record(
     """
     if episodes is None and seconds is None:
         episodes = 1
-    from rlhp.core.rng import seeded_draws
-
     with seeded_draws(seed):
         return _record(preset, policy, sinks, reward_fn, episodes, seconds, seed)
 

@@ -19,7 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from rlhp.core.errors import RlhpError
+from rlhp.core.rng import eval_seed, fresh_seed
+from rlhp.loop.checkpoints import Checkpoints, RunState
+from rlhp.loop.evaluation import evaluate
+from rlhp.readers.api import find_checkpoint, list_checkpoints, load, open_run
 from rlhp.reward.reliability import labeller_table
+from rlhp.store import Store
+from rlhp.store.notices import Notices
 from rlhp.store.rundir import lock_held
 
 # The policy's throughput is measured over this many of the newest segments.
@@ -41,10 +47,6 @@ def final_evaluation(run_dir: str | Path) -> tuple[int, int]:
     (:meth:`rlhp.loop.run.Run.evaluate`); the final one is the last that its final checkpoint
     counts.
     """
-    from rlhp.core.rng import eval_seed
-    from rlhp.loop.checkpoints import Checkpoints, RunState
-    from rlhp.readers.api import find_checkpoint, open_run
-
     rundir, cfg = open_run(run_dir)
     if not rundir.summary.exists():
         raise RlhpError(f"{rundir.root} has not finished: it has no final evaluation yet")
@@ -69,10 +71,6 @@ def evaluate_run(
     evaluations were (``eval_deterministic``).
     """
     import numpy as np
-
-    from rlhp.core.rng import fresh_seed
-    from rlhp.loop.evaluation import evaluate
-    from rlhp.readers.api import load
 
     run = load(run_dir, checkpoint)
     n = run.config.final_eval_episodes if episodes is None else episodes
@@ -226,10 +224,6 @@ def _runs_since(pid: int, since: float) -> bool:
 
 def run_status(run_dir: str | Path, now: float | None = None) -> RunStatus:
     """Read where a run stands; :class:`RlhpError` if ``run_dir`` is not a run directory."""
-    from rlhp.readers.api import list_checkpoints, open_run
-    from rlhp.store import Store
-    from rlhp.store.notices import Notices
-
     rundir, cfg = open_run(run_dir)
     now = time.time() if now is None else now
     learned = cfg.reward == "learned"

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from rlhp.core.errors import RlhpError
+from rlhp.store import Store
 from rlhp.store.backup import source_and_target
 from rlhp.store.records import _array, _pack, _unpack
 from rlhp.store.rundir import RunDir
@@ -151,8 +152,6 @@ def import_labels(path: str | Path, run_dir: str | Path) -> dict[str, Any]:
     Raises:
         RlhpError: ``run_dir`` already holds a run or labels, or the file is no export.
     """
-    from rlhp.store import Store
-
     rundir = RunDir(run_dir)
     if rundir.config.exists():
         raise RlhpError(f"{rundir.root} already holds a run; import into a new --run-dir")

@@ -36,8 +36,10 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from rlhp.core.segments import Segment
+from rlhp.envs.pixels import frame_rgb
 from rlhp.envs.presets import EnvPreset, get_preset
 from rlhp.envs.rendering import choose_gl_backend
+from rlhp.envs.wrappers import set_physics_state
 
 log = logging.getLogger(__name__)
 
@@ -146,8 +148,6 @@ def pixel_frames(obs: np.ndarray) -> list[np.ndarray] | None:
     elif obs.shape[-1] == 3:
         frames = [np.asarray(o) for o in obs]
     elif int(obs.max(initial=0)) <= 1:  # channel-first 0/1 grids (MinAtar)
-        from rlhp.envs.pixels import frame_rgb
-
         frames = [frame_rgb(o) for o in obs]
     else:  # a channel-first stack (Atari): the newest frame
         frames = [np.repeat(o[-1][..., None], 3, axis=-1) for o in obs]
@@ -400,8 +400,6 @@ class ClipRenderer:
         if segment.states is not None:
             env = self._state_env()
             if env is not None:
-                from rlhp.envs.wrappers import set_physics_state
-
                 try:
                     frames = []
                     for t in steps:
