@@ -791,3 +791,22 @@ def test_clips_are_rendered_with_the_runs_own_preset(tmp_path: Path) -> None:
         assert preset.wrap.keywords["end_penalty"] == -2.5
     finally:
         server.stop()
+
+
+def test_status_answers_when_a_labellers_agreement_is_not_a_number(run_dir: Path) -> None:
+    """A labeller whose answers in a fit were all "equal" has no measurable agreement: the
+    store's metrics may hold NaN (older stores) and /api/status still answers, with null."""
+    with Store(run_dir, create=False) as store:
+        query = store.pending_queries()[0]
+        store.add_label(query.id, Judgement.from_answer("equal"), "ann")
+        metrics = {"labellers": [{"labeller": "ann", "answers": 1, "agreement": float("nan"),
+                                  "error_rate": float("nan")}]}  # fmt: skip
+        store.add_model_version("models/v1.pt", 1, metrics)
+    server = start_server(run_dir)
+    try:
+        status, _, body = Client(server).request("GET", "/api/status")
+        assert status == 200, body
+        ann = next(r for r in json.loads(body)["labellers"] if r["labeller"] == "ann")
+        assert ann["agreement"] is None and ann["error_rate"] is None
+    finally:
+        server.stop()

@@ -16,6 +16,7 @@ paper's ε for everyone).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -42,12 +43,23 @@ class LabellerReliability:
     error_rate: float
 
     def to_json(self) -> dict:
+        """A JSON object; an agreement or error rate that cannot be measured (a labeller whose
+        answers in the fit were all "equal") is null, which JSON can carry, not NaN."""
         return {
             "labeller": self.labeller,
             "answers": self.answers,
-            "agreement": round(self.agreement, 4),
-            "error_rate": round(self.error_rate, 4),
+            "agreement": _finite(self.agreement),
+            "error_rate": _finite(self.error_rate),
         }
+
+
+def _finite(x: Any) -> float | None:
+    """``x`` rounded for the records, or ``None`` where it is no finite number."""
+    try:
+        value = float(x)
+    except (TypeError, ValueError):
+        return None
+    return round(value, 4) if math.isfinite(value) else None
 
 
 def estimate_error_rates(
@@ -93,6 +105,7 @@ def labeller_table(store: Any, latest: dict[str, Any] | None) -> list[dict[str, 
     rows = []
     for name, n in store.labels_per_labeller().items():
         m = measured.get(name, {})
-        rows.append({"labeller": name, "labels": n, "agreement": m.get("agreement"),
-                     "error_rate": m.get("error_rate")})  # fmt: skip
+        # Stores written before NaN was kept out of the records may still hold it.
+        rows.append({"labeller": name, "labels": n, "agreement": _finite(m.get("agreement")),
+                     "error_rate": _finite(m.get("error_rate"))})  # fmt: skip
     return rows
