@@ -810,3 +810,77 @@ def test_status_answers_when_a_labellers_agreement_is_not_a_number(run_dir: Path
         assert ann["agreement"] is None and ann["error_rate"] is None
     finally:
         server.stop()
+
+
+def _ann_and_client(run_dir: Path, capsys) -> tuple[str, LabelServer]:
+    assert main(["invite", str(run_dir), "ann"]) == 0
+    token = re.search(r"token=([\w-]+)", capsys.readouterr().out).group(1)
+    return token, start_server(run_dir)
+
+
+def test_the_run_token_cannot_act_as_an_invited_labeller(run_dir: Path, capsys) -> None:
+    ann_token, server = _ann_and_client(run_dir, capsys)
+    client = Client(server)
+    try:
+        assert client.request("GET", "/api/next?labeller=ann")[0] == 403
+        status, _, body = client.request("GET", "/api/next?labeller=bob")
+        assert status == 200
+        qid = json.loads(body)["query_id"]
+        assert client.label(qid, "left", "ann")[0] == 403  # the run's token, ann's name
+        status, reply = client.label(qid, "left", "bob")
+        assert status == 200 and reply["labeller"] == "bob"
+        undo = {"label_id": reply["label_id"], "labeller": "ann"}
+        status, _, _ = client.request("POST", "/api/undo", json.dumps(undo).encode(),
+                                      headers={"Content-Type": "application/json"})  # fmt: skip
+        assert status == 403
+        with store_of(server) as store:
+            assert [lab.labeller for lab in store.labels()] == ["bob"]
+    finally:
+        server.stop()
+
+
+def test_invitations_are_revoked_listed_and_read_fail_closed(run_dir: Path, capsys) -> None:
+    ann_token, server = _ann_and_client(run_dir, capsys)
+    client = Client(server)
+    as_ann = {"X-Rlhp-Token": ann_token}
+    path = run_dir / "invitations.json"
+    try:
+        assert client.request("GET", "/api/status", headers=as_ann, token=False)[0] == 200
+        assert main(["invite", str(run_dir), "--list"]) == 0
+        assert capsys.readouterr().out.startswith("ann\tinvited ")
+        good = path.read_text()
+        # A hand edit with a syntax error: nobody is admitted by an invitation, no 500, and the
+        # run's own token still works; mended, ann is back.
+        path.write_text(good[:-5])
+        assert client.request("GET", "/api/status", headers=as_ann, token=False)[0] == 401
+        assert client.request("GET", "/api/status")[0] == 200
+        path.write_text(good.replace('"token_sha256"', '"token"'))  # an entry without its hash
+        assert client.request("GET", "/api/status", headers=as_ann, token=False)[0] == 401
+        path.write_text(good)
+        assert client.request("GET", "/api/status", headers=as_ann, token=False)[0] == 200
+        assert main(["invite", str(run_dir), "ann", "--revoke"]) == 0
+        assert client.request("GET", "/api/status", headers=as_ann, token=False)[0] == 401
+        assert main(["invite", str(run_dir), "ann", "--revoke"]) == 2  # nothing left to revoke
+    finally:
+        server.stop()
+
+
+def test_invitations_made_at_once_are_all_kept(run_dir: Path) -> None:
+    """Invitations made at once (two rlhp invite, say): each one's token, already printed,
+    stays valid."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from rlhp.web.invitations import Invitations, invite
+
+    start = threading.Barrier(24)
+
+    def one(k: int) -> str:
+        start.wait()
+        return invite(run_dir, f"p{k}")
+
+    with ThreadPoolExecutor(24) as pool:
+        tokens = list(pool.map(one, range(24)))
+    invitations = Invitations(run_dir)
+    assert sorted(invitations.labeller(t) or "" for t in tokens) == sorted(
+        f"p{k}" for k in range(24)
+    )

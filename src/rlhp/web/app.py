@@ -217,6 +217,10 @@ class Status(BaseModel):
     you: str | None = Field(description="the name an invitation's token stands for")
 
 
+# With the run's token, a name that an invitation speaks for.
+INVITED_NAME = "an invited labeller's name: only their own link acts as them"
+
+
 def _error(description: str) -> dict[str, Any]:
     return {"model": Error, "description": description}
 
@@ -261,10 +265,18 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         return request.scope["state"].get("invited")
 
     def labeller_of(request: Request, claimed: str | None) -> str:
-        name = invited(request) or claimed
-        if name is None:
+        """Who acts: an invitation's labeller, whatever name is sent; with the run's token, the
+        name sent, unless an invitation speaks for that name (only their link may use it)."""
+        you = invited(request)
+        if you is not None:
+            return you
+        if claimed is None:
             raise HTTPException(422, "labeller is needed (?labeller=NAME)")
-        return name
+        if claimed in server.invitations.names():
+            raise HTTPException(
+                403, f"{claimed} is an invited labeller: only their link labels as them"
+            )
+        return claimed
 
     @app.get("/", include_in_schema=False)
     @app.get("/index.html", include_in_schema=False)
@@ -289,7 +301,10 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
     @app.get(
         "/api/next",
         response_model=LeasedQuery,
-        responses={204: {"description": "no query is waiting for you now"}},
+        responses={
+            204: {"description": "no query is waiting for you now"},
+            403: _error(INVITED_NAME),
+        },
         summary="Lease the next query for a labeller",
     )
     async def next_query(
@@ -308,11 +323,14 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
     @app.post(
         "/api/label",
         response_model=Label,
-        responses={409: _error("not leased to you, or already answered otherwise")},
+        responses={
+            403: _error(INVITED_NAME),
+            409: _error("not leased to you, or already answered otherwise"),
+        },
         summary="Answer a leased query (idempotent: the same answer again changes nothing)",
     )
     async def label(request: Request, answer: Answer) -> Any:
-        labeller = invited(request) or answer.labeller
+        labeller = labeller_of(request, answer.labeller)
         judgement = _judgement(server, answer)
         try:
             stored = server.store.add_label(answer.query_id, judgement, labeller, True)
@@ -333,11 +351,14 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
     @app.post(
         "/api/undo",
         response_model=Undone,
-        responses={409: _error("not your answer, or too late to take it back")},
+        responses={
+            403: _error(INVITED_NAME),
+            409: _error("not your answer, or too late to take it back"),
+        },
         summary=f"Take back your own answer within {UNDO_SECONDS:.0f} s",
     )
     async def undo(request: Request, body: Undo) -> Any:
-        labeller = invited(request) or body.labeller
+        labeller = labeller_of(request, body.labeller)
         try:
             query_id = server.store.undo_label(
                 body.label_id, labeller, UNDO_SECONDS, server.lease_seconds
