@@ -884,3 +884,45 @@ def test_invitations_made_at_once_are_all_kept(run_dir: Path) -> None:
     assert sorted(invitations.labeller(t) or "" for t in tokens) == sorted(
         f"p{k}" for k in range(24)
     )
+
+
+def test_an_unrenderable_query_is_asked_again_not_waited_for(run_dir: Path) -> None:
+    """A query whose clips cannot be rendered is marked "can't show" in the store: no server
+    (a restarted one too) leases it again, and the asking step asks another in its place, so a
+    run waiting for its first labels is not stuck one short."""
+    import numpy as np
+
+    from rlhp.feedback.asking import Asker
+    from rlhp.feedback.queries import QueryMaker
+    from rlhp.feedback.schedule import LabelSchedule
+    from rlhp.feedback.selection import make_selector
+
+    server = start_server(run_dir)
+    broken = min(q.id for q in store_of(server).pending_queries())
+    render = server.query_clips
+
+    def fail_for_one(query):
+        if query.id == broken:
+            raise RuntimeError("the simulator refuses this state")
+        return render(query)
+
+    server.query_clips = fail_for_one
+    client = Client(server)
+    try:
+        status, pair = client.next("ann")
+        assert status == 200 and pair["query_id"] != broken
+    finally:
+        server.stop()
+    with Store(run_dir, create=False) as store:
+        assert store.unshowable_queries() == {broken}
+        assert store.count_showable_queries() == store.count_queries() - 1 == 2
+        again = start_server(run_dir)
+        try:
+            leased = store.lease_query("cat", 60, exclude=store.unshowable_queries())
+            assert leased is not None and leased.id != broken
+        finally:
+            again.stop()
+        maker = QueryMaker(store, make_selector("random"), 10, 2000, np.random.default_rng(0))
+        asker = Asker(store, maker, LabelSchedule(3, 100, initial_fraction=1.0), 3, 2000, None)
+        assert asker.step(0, None) == 3
+        assert store.count_queries() == 4 and store.count_showable_queries() == 3

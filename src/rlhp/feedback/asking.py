@@ -53,7 +53,8 @@ class Asker:
         """Ask what is due (when at least ``min_batch`` queries are missing), have the teacher
         answer, and return how many labels are due."""
         due = self.due(env_step, final)
-        missing = due - self.store.count_queries()
+        # A query whose clips cannot be shown is asked again, as another (its labels never come).
+        missing = due - self.store.count_showable_queries()
         if missing >= max(1, min_batch):
             self.maker.make_queries(missing, model, env_step)
             # Pruning keeps the newest pool_size segments, which are all the pool ever reads.

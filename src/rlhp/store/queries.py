@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import time
 from collections.abc import Collection, Iterable, Sequence
@@ -10,6 +11,9 @@ import numpy as np
 
 from rlhp.store.base import StoreBase
 from rlhp.store.records import Query, _rowid
+
+# The store's meta key of the queries whose clips could not be shown.
+UNSHOWABLE_KEY = "unshowable_queries"
 
 
 class QueryTable(StoreBase):
@@ -97,6 +101,28 @@ class QueryTable(StoreBase):
         if limit is not None:
             return self._queries(self._read(sql + " LIMIT ?", (int(limit),)))
         return self._queries(self._read(sql))
+
+    def mark_unshowable(self, query_id: int) -> None:
+        """Record that ``query_id``'s clips cannot be shown (they failed to render): no page
+        leases it again, and the asking step asks another in its place
+        (:meth:`count_showable_queries`)."""
+        with self._write() as c:
+            row = c.execute("SELECT value FROM meta WHERE key=?", (UNSHOWABLE_KEY,)).fetchone()
+            ids = set(json.loads(row["value"])) if row is not None else set()
+            ids.add(int(query_id))
+            c.execute(
+                "INSERT INTO meta(key, value) VALUES (?, ?) "
+                "ON CONFLICT(key) DO UPDATE SET value=excluded.value",
+                (UNSHOWABLE_KEY, json.dumps(sorted(ids))),
+            )
+
+    def unshowable_queries(self) -> set[int]:
+        """The queries whose clips could not be shown (:meth:`mark_unshowable`)."""
+        return {int(i) for i in self.get_meta(UNSHOWABLE_KEY, [])}
+
+    def count_showable_queries(self) -> int:
+        """Queries asked, less those whose clips could not be shown."""
+        return self.count_queries() - len(self.unshowable_queries())
 
     def count_queries(self, status: str | None = None) -> int:
         if status is None:

@@ -311,7 +311,8 @@ class LabelServer:
         to render them: the same labeller gets the same query back).
         """
         while True:
-            query = self.store.lease_query(labeller, self.lease_seconds, exclude=self._unshowable)
+            unshowable = self._unshowable | self.store.unshowable_queries()
+            query = self.store.lease_query(labeller, self.lease_seconds, exclude=unshowable)
             self._wake.set()
             if query is None:
                 return None
@@ -322,8 +323,9 @@ class LabelServer:
                 clips = self.query_clips(query)
                 break
             except Exception:
-                log.exception("cannot render the clips of query %d; leaving it out", query.id)
+                log.exception("cannot render the clips of query %d; asking another", query.id)
                 self._unshowable.add(query.id)
+                self.store.mark_unshowable(query.id)
                 self.store.release_lease(query.id, labeller)
         if rendered:  # the lease runs from when the clips are ready, not from before the render
             self.store.renew_lease(query.id, labeller, self.lease_seconds)
