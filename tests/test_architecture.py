@@ -129,7 +129,7 @@ def _lint_imports(root: Path) -> subprocess.CompletedProcess[str]:
     lint = Path(sys.executable).with_name("lint-imports")
     env = {**os.environ, "PYTHONPATH": str(root / "src")}
     return subprocess.run(
-        [str(lint), "--config", str(root / "pyproject.toml"), "--no-cache"],
+        [str(lint), "--no-cache"],  # the contracts of root/pyproject.toml
         cwd=root, env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
 
