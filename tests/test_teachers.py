@@ -105,7 +105,8 @@ def test_callable_teacher_answers_and_reports_errors():
         fn = CallableTeacher(lambda a, b, r=returned: seen.append((a, b)) or r, "python:x:g")
         left, right = seg([1.0]), seg([2.0])
         assert answer(fn, left, right) == expected
-        assert seen[-1][0] is left and seen[-1][1] is right
+        # Left is given as left (the function gets copies, so compare what they hold).
+        assert seen[-1][0].true_rewards[0] == 1.0 and seen[-1][1].true_rewards[0] == 2.0
     with pytest.raises(TeacherError, match="returned 'sideways'"):
         answer(CallableTeacher(lambda a, b: "sideways", "python:x:h"), seg([0]), seg([0]))
 
@@ -121,3 +122,23 @@ def test_bad_teacher_specs():
         make_teacher("python:no_such_module_xyz:f", np.random.default_rng(0))
     with pytest.raises(RlhpError, match="has no function"):
         make_teacher("python:math:no_such_function", np.random.default_rng(0))
+
+
+def test_a_function_that_changes_its_segments_changes_no_stored_one(tmp_path):
+    """The function gets copies: one that writes into the arrays it is given leaves the
+    store's segments (kept in this process and shown again) as they were."""
+    from rlhp.store import Store
+
+    def vandal(a, b):
+        a.obs[:] = 7.0
+        b.true_rewards[:] = -1.0
+        return "left"
+
+    with Store(tmp_path) as store:
+        ids = store.add_segments([seg([1.0, 2.0]), seg([3.0, 4.0])])
+        left, right = store.get_segments(ids)
+        before = (left.obs.copy(), right.true_rewards.copy())
+        assert answer(CallableTeacher(vandal, "python:x:vandal"), left, right) == "left"
+        again = store.get_segments(ids)
+        np.testing.assert_array_equal(again[0].obs, before[0])
+        np.testing.assert_array_equal(again[1].true_rewards, before[1])

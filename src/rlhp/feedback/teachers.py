@@ -14,6 +14,7 @@ the paper's four answers (§2.2.3).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import importlib.util
 import math
@@ -293,7 +294,9 @@ class CallableTeacher:
 
     def _answer(self, left: Segment, right: Segment) -> str:
         try:
-            answer = self._call(left, right)
+            # Copies: a function that changes the arrays it is given must not change the
+            # store's segments (which this process keeps and shows again).
+            answer = self._call(_copy(left), _copy(right))
         except TeacherError:
             raise
         except Exception as exc:
@@ -362,3 +365,14 @@ def make_teacher(spec: str, rng: np.random.Generator) -> Teacher | Crowd:
         limit = float(environment("RLHP_TEACHER_TIME_LIMIT"))
         return CallableTeacher(load_callable(spec), name=spec, time_limit=limit or None)
     raise RlhpError(f"teacher {spec!r} cannot judge synchronously")
+
+
+def _copy(segment: Segment) -> Segment:
+    """The segment with arrays of its own."""
+    return dataclasses.replace(
+        segment,
+        obs=segment.obs.copy(),
+        actions=segment.actions.copy(),
+        true_rewards=segment.true_rewards.copy(),
+        states=None if segment.states is None else segment.states.copy(),
+    )
