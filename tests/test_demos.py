@@ -183,3 +183,42 @@ def test_a_minari_dataset_demonstrates_too(tmp_path, monkeypatch):
     assert run.execute()["labels_used"] == 12
     with pytest.raises(RlhpError, match="minari:nobody/nothing-v0: cannot load it"):
         Demos.open("minari:nobody/nothing-v0")
+
+
+def _demo_file(path, obs, actions, rewards, episodes=1):
+    arrays = {"env_id": np.array("Pendulum-v1"), "episodes": episodes}
+    if episodes:
+        arrays.update(obs_0=obs, actions_0=actions, rewards_0=rewards)
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("obs", "actions", "rewards", "episodes", "says"),
+    [
+        (np.full((6, 3), np.nan, np.float32), np.zeros((5, 1)), np.zeros(5), 1, "not all finite"),
+        (np.zeros((6, 3)), np.zeros((4, 1)), np.zeros(5), 1, "6 observations, 4 actions"),
+        (np.zeros((5, 3)), np.zeros((5, 1)), np.zeros(5), 1, "5 observations, 5 actions"),
+        (None, None, None, 0, "no episodes"),
+        (np.zeros((6, 3)), np.zeros((5, 1)), np.zeros(5), -4, "episodes in a file"),
+    ],
+)
+def test_a_bad_demonstration_file_is_one_line(
+    tmp_path, capsys, obs, actions, rewards, episodes, says
+):
+    path = _demo_file(tmp_path / "bad.npz", obs, actions, rewards, episodes)
+    with pytest.raises(RlhpError, match=says):
+        Demos.open(path)
+    run = tmp_path / "run"
+    argv = ["train", "--env", "Pendulum-v1", "--demos", path, "--run-dir", str(run), "--sync"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and says in err and not run.exists(), err
+
+
+def test_demos_are_saved_under_the_name_given(tmp_path):
+    demos = Demos("Pendulum-v1", [Episode(np.zeros((3, 3)), np.zeros((2, 1)), np.zeros(2), None)])
+    demos.save(tmp_path / "mine")
+    assert [p.name for p in tmp_path.iterdir()] == ["mine"]
+    assert Demos.open(tmp_path / "mine").episodes[0].actions.shape == (2, 1)

@@ -20,6 +20,7 @@ Format (``.npz``, NumPy's zip of arrays): ``env_id``, ``episodes`` (a count), an
 
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,7 +61,36 @@ class Demos:
             arrays[f"rewards_{k}"] = ep.rewards
             if ep.states is not None:
                 arrays[f"states_{k}"] = ep.states
-        np.savez_compressed(path, **arrays)
+        # Through a file of our own: given a name, NumPy would add ".npz" to it.
+        with open(path, "wb") as f:
+            np.savez_compressed(f, **arrays)
+
+    def check(self, where: str) -> Demos:
+        """Raise :class:`RlhpError` with one line unless every episode is as the format says:
+        at least one episode, ``T + 1`` observations for ``T ≥ 1`` actions and rewards (and
+        states), numbers only, every observation, action and reward finite."""
+        if not self.episodes:
+            raise RlhpError(f"--demos {where}: no episodes")
+        for k, ep in enumerate(self.episodes):
+            t = len(ep.actions)
+            arrays = {"obs": ep.obs, "actions": ep.actions, "rewards": ep.rewards}
+            if ep.states is not None:
+                arrays["states"] = ep.states
+            for name, a in arrays.items():
+                if a.dtype.kind not in "biuf" or a.ndim < 1:
+                    raise RlhpError(f"--demos {where}: episode {k}'s {name} are not numbers")
+                if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+                    raise RlhpError(f"--demos {where}: episode {k}'s {name} are not all finite")
+            if t < 1 or len(ep.obs) != t + 1 or len(ep.rewards) != t:
+                raise RlhpError(
+                    f"--demos {where}: episode {k} has {len(ep.obs)} observations, {t} actions "
+                    f"and {len(ep.rewards)} rewards (T + 1, T and T, T ≥ 1)"
+                )
+            if ep.states is not None and len(ep.states) != t:
+                raise RlhpError(
+                    f"--demos {where}: episode {k} has {len(ep.states)} states for {t} steps"
+                )
+        return self
 
     @classmethod
     def open(cls, spec: str | Path) -> Demos:
@@ -97,13 +127,15 @@ class Demos:
         spec = dataset.env_spec
         if spec is None:
             raise RlhpError(f"--demos minari:{dataset_id}: the dataset names no environment")
-        return cls(spec.id, episodes)
+        return cls(spec.id, episodes).check(f"minari:{dataset_id}")
 
     @classmethod
     def load(cls, path: str | Path) -> Demos:
         try:
             with np.load(path, allow_pickle=False) as data:
                 n = int(data["episodes"])
+                if not 0 <= n <= len(data.files):
+                    raise ValueError(f"{n} episodes in a file of {len(data.files)} arrays")
                 episodes = [
                     Episode(
                         data[f"obs_{k}"],
@@ -113,9 +145,10 @@ class Demos:
                     )
                     for k in range(n)
                 ]
-                return cls(str(data["env_id"]), episodes)
-        except (OSError, KeyError, ValueError) as exc:
+                demos = cls(str(data["env_id"]), episodes)
+        except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile) as exc:
             raise RlhpError(f"--demos {path}: not an rlhp demonstration file ({exc})") from None
+        return demos.check(str(path))
 
     def transitions(self) -> tuple[np.ndarray, np.ndarray]:
         """Every (observation, action) pair of every episode."""
