@@ -926,3 +926,19 @@ def test_an_unrenderable_query_is_asked_again_not_waited_for(run_dir: Path) -> N
         asker = Asker(store, maker, LabelSchedule(3, 100, initial_fraction=1.0), 3, 2000, None)
         assert asker.step(0, None) == 3
         assert store.count_queries() == 4 and store.count_showable_queries() == 3
+
+
+def test_an_invited_labeller_sees_only_their_own_standing(run_dir: Path, capsys) -> None:
+    ann_token, server = _ann_and_client(run_dir, capsys)
+    client = Client(server)
+    try:
+        for name in ("bob", "cat"):
+            status, _, body = client.request("GET", f"/api/next?labeller={name}")
+            assert client.label(json.loads(body)["query_id"], "left", name)[0] == 200
+        status, _, body = client.request("GET", "/api/status", headers={"X-Rlhp-Token": ann_token},
+                                         token=False)  # fmt: skip
+        assert status == 200 and [r["labeller"] for r in json.loads(body)["labellers"]] == []
+        owner = json.loads(client.request("GET", "/api/status")[2])["labellers"]
+        assert sorted(r["labeller"] for r in owner) == ["bob", "cat"]  # the run's token: all
+    finally:
+        server.stop()

@@ -374,7 +374,10 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         labeller: Annotated[str | None, Query(pattern=LABELLER_PATTERN)] = None,
     ) -> Any:
         you = invited(request)
-        return _no_store({**server.status(you or labeller), "you": you})
+        status = server.status(you or labeller)
+        if you is not None:  # an invited labeller sees their own standing, not the others'
+            status["labellers"] = [r for r in status["labellers"] if r["labeller"] == you]
+        return _no_store({**status, "you": you})
 
     @app.get(
         "/clips/{name}",
