@@ -69,7 +69,8 @@ class Client:
         """Status, headers (names in any case) and body."""
         conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=60)
         try:
-            conn.putrequest(method, path, skip_accept_encoding=True)
+            own_host = any(k.lower() == "host" for k in headers or {})
+            conn.putrequest(method, path, skip_host=own_host, skip_accept_encoding=True)
             all_headers = {"X-Rlhp-Token": TOKEN} if token else {}
             all_headers.update(headers or {})
             if body is not None and content_length:
@@ -942,3 +943,14 @@ def test_an_invited_labeller_sees_only_their_own_standing(run_dir: Path, capsys)
         assert sorted(r["labeller"] for r in owner) == ["bob", "cat"]  # the run's token: all
     finally:
         server.stop()
+
+
+def test_a_local_page_answers_only_to_local_host_names(client: Client) -> None:
+    """DNS rebinding: a page elsewhere whose name now points at 127.0.0.1 is refused, with the
+    run's token or without; the local names are served."""
+    port = client.server.port
+    for host in ("evil.example", f"evil.example:{port}", "10.0.0.7"):
+        status, _, body = client.request("GET", "/api/status", headers={"Host": host})
+        assert status == 403 and b"local address" in body, (host, status)
+    for host in (f"127.0.0.1:{port}", f"localhost:{port}", "localhost"):
+        assert client.request("GET", "/api/status", headers={"Host": host})[0] == 200, host

@@ -19,6 +19,7 @@ Errors are ``{"error": "..."}`` with the status saying which kind.
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import logging
 from pathlib import Path
@@ -46,11 +47,32 @@ from rlhp.store import (
 from rlhp.web.clips import ClipRenderer
 from rlhp.web.invitations import Invitations, admitted
 
+# The names a page served on a loopback address answers to (the Host header, port left out).
+LOCAL_NAMES = frozenset({"127.0.0.1", "localhost", "[::1]"})
+
+
+def _loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _host_name(header: str) -> str:
+    """The name of a Host header without its port (``[::1]:8000`` → ``[::1]``)."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        return header[: header.find("]") + 1]
+    return header.rsplit(":", 1)[0] if header.count(":") == 1 else header
+
 
 class LabelServer(Protocol):
     """What the app needs of the server it answers for (:class:`rlhp.web.server.LabelServer`)."""
 
     store: Store
+    host: str
     token: str
     invitations: Invitations
     lease_seconds: float
@@ -484,6 +506,10 @@ class _Gate:
                 await _send_error(send_secured, 500, "internal error (see the server's log)")
 
     def _refusal(self, scope: Scope, headers: Headers) -> tuple[int, str] | None:
+        if _loopback(self.server.host) and _host_name(headers.get("host", "")) not in LOCAL_NAMES:
+            # A page served on this machine only answers to this machine's names: a web page
+            # elsewhere cannot reach it by pointing its own name at 127.0.0.1 (DNS rebinding).
+            return 403, "this page is served on a local address; open it as 127.0.0.1 or localhost"
         offered = [headers.get(TOKEN_HEADER)]
         offered += QueryParams(scope.get("query_string", b"")).getlist("token")
         for part in headers.get("cookie", "").split(";"):
