@@ -518,6 +518,45 @@ def beating(run_dir: Path, worker: str) -> bool:
 
 
 @pytest.mark.slow
+def test_a_worker_busy_in_a_long_batch_keeps_beating(tmp_path):
+    """The labeller answers the first labels in one go: with a teacher that takes 0.4 s an
+    answer, 15 answers keep its loop busy for 6 s, three times the heartbeat limit. It beats
+    from a thread of its own meanwhile, so it is not taken for hung."""
+    (tmp_path / "slow_teacher.py").write_text(
+        "import time\n\n"
+        "def judge(left, right):\n"
+        "    time.sleep(0.4)\n"
+        "    return float(left.true_rewards.sum() - right.true_rewards.sum())\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "3000",
+         "--labels", "30", "--initial-labels", "15", "--eval-every", "3000", "--no-progress",
+         "--teacher", f"python:{tmp_path / 'slow_teacher.py'}:judge",
+         "--run-dir", str(tmp_path / "run")],
+        capture_output=True, text=True, timeout=600,
+        env={**os.environ, "RLHP_HEARTBEAT_SECONDS": "2"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "sent no heartbeat" not in proc.stderr, proc.stderr[-2000:]
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["labels_used"] == 30
+
+
+def test_the_page_is_alive_only_while_it_answers_http(tmp_path):
+    """The server worker's heartbeat asks the page over HTTP, not only whether it runs."""
+    from rlhp.loop.workers import answers_http
+    from rlhp.web.server import LabelServer
+
+    Store(tmp_path).close()
+    server = LabelServer(tmp_path, token="t" * 24).start()
+    try:
+        assert answers_http(server.host, server.port, server.token)
+        assert not answers_http(server.host, server.port, "wrong" * 5)
+    finally:
+        server.stop()
+    assert not answers_http(server.host, server.port, server.token, timeout=2)
+
+
+@pytest.mark.slow
 def test_a_stopped_worker_is_detected_and_restarted(tmp_path):
     limit = 15  # long enough that a busy machine (CI, or sweeps beside) does not trip it
     run_dir = tmp_path / "run"

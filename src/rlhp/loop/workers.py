@@ -9,9 +9,12 @@ it only through the run's store and the reward-model version files:
 * the **fitter** fits the reward ensemble whenever new labels arrive (and refreshes its
   normalisation on recent behaviour now and then) and publishes each fit as a new version.
 
-Each worker writes a heartbeat to the store as it polls; one silent for longer than
-``HEARTBEAT_LIMIT_SECONDS`` (stopped with SIGSTOP, hung in a call, swapped out) is reported and
-restarted like one killed by a signal.
+Each worker writes a heartbeat to the store from a thread of its own every few seconds (the
+labelling server's only while it answers over HTTP), on this machine's monotonic clock; one
+silent for longer than ``HEARTBEAT_LIMIT_SECONDS`` (stopped with SIGSTOP, swapped out, a page
+that no longer answers) is reported and restarted like one killed by a signal. A worker busy in
+a long call (a teacher answering a large first batch, a long fit) keeps beating; a laptop's
+suspend is not counted.
 
 A worker that raises writes its traceback to ``RUN_DIR/logs/NAME.log`` and exits non-zero; the main
 process then stops the run with that message. A worker killed by a signal (say, by the OOM
@@ -24,12 +27,15 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
+import urllib.request
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -83,6 +89,22 @@ def worker_cpus() -> set[int] | None:
     if len(cpus) < 2:
         return None
     return cpus - {min(cpus)}
+
+
+def answers_http(host: str, port: int, token: str, timeout: float = 10.0) -> bool:
+    """Whether the labelling page at ``host:port`` answers its status request (what a person's
+    browser asks), not only whether its process runs."""
+    if host in ("0.0.0.0", "::", ""):  # listening everywhere: ask it on this machine
+        host = "127.0.0.1"
+    address = f"[{host}]" if ":" in host else host
+    request = urllib.request.Request(
+        f"http://{address}:{port}/api/status", headers={"X-Rlhp-Token": token}
+    )
+    try:
+        with urllib.request.urlopen(request, timeout=timeout) as response:
+            return response.status == 200
+    except (OSError, ValueError):
+        return False
 
 
 class WorkerDied(RlhpError):
@@ -165,12 +187,15 @@ def _server(
     host: str = "127.0.0.1",
     port: int = 0,
     token: str | None = None,
+    heartbeat: Heartbeat | None = None,
 ) -> None:
     """The labelling page (a human teacher): its clip rendering stays off the policy's core."""
     # Deferred: the web stack (FastAPI, uvicorn) is loaded only by runs that people label.
     from rlhp.web.server import LabelServer
 
     server = LabelServer(run_dir, host=host, port=port, token=token).start()
+    if heartbeat is not None:  # beats only while the page answers over HTTP
+        heartbeat.alive = functools.partial(answers_http, server.host, server.port, server.token)
     try:
         with Store(run_dir, create=False) as store:
             Notices(store).report_server_port(server.port)
@@ -221,24 +246,44 @@ def _entry(
     log.parent.mkdir(exist_ok=True)
 
     notices = Notices(Store(run_dir, create=False))
-    every = min(5.0, heartbeat_limit() / 4)
-    last_beat = 0.0
+    beat = Heartbeat(notices, name, min(5.0, heartbeat_limit() / 4))
 
     def stop() -> bool:
-        """Every poll of a worker's loop asks this: the heartbeat goes with it."""
-        nonlocal last_beat
-        now = time.time()
-        if now - last_beat >= every:
-            notices.report_heartbeat(name, now)
-            last_beat = now
         return stop_event.is_set() or os.getppid() != parent
 
     try:
-        stop()  # the first heartbeat
-        WORKERS[name](Path(run_dir), TrainConfig.from_dict(cfg_dict), preset, stop, **kwargs)
+        beat.start(stop)
+        WORKERS[name](
+            Path(run_dir), TrainConfig.from_dict(cfg_dict), preset, stop, heartbeat=beat, **kwargs
+        )
     except BaseException:
         log.write_text(traceback.format_exc())
         raise SystemExit(1) from None
+
+
+class Heartbeat:
+    """A worker's heartbeat, from a thread of its own every ``every`` seconds, whatever the
+    worker's loop is busy with (a teacher answering a long first batch, a long fit): so only a
+    process that stopped as a whole (SIGSTOP, swapped out, hung in C) falls silent. ``alive``,
+    where a worker sets it, must also say yes for a beat (the server: that it answers HTTP)."""
+
+    def __init__(self, notices: Notices, name: str, every: float) -> None:
+        self.notices, self.name, self.every = notices, name, every
+        self.alive: Callable[[], bool] = lambda: True
+
+    def beat(self) -> None:
+        self.notices.report_heartbeat(self.name, time.time(), time.monotonic())
+
+    def start(self, stop: Callable[[], bool]) -> None:
+        self.beat()  # the first one before the worker's own start-up
+
+        def loop() -> None:
+            while not stop():
+                time.sleep(self.every)
+                if self.alive():
+                    self.beat()
+
+        threading.Thread(target=loop, name=f"rlhp-heartbeat-{self.name}", daemon=True).start()
 
 
 class Workers:
@@ -289,7 +334,7 @@ class Workers:
         )
         proc.start()
         self._procs[name] = proc
-        self._spawned[name] = time.time()
+        self._spawned[name] = time.monotonic()
 
     def start(self) -> None:
         for name in self.names:
@@ -322,8 +367,8 @@ class Workers:
     def _check_heartbeat(self, name: str, proc: mp.process.BaseProcess) -> None:
         if self.notices is None:
             return
-        now = time.time()
-        beat = self.notices.heartbeat(name) or 0.0
+        now = time.monotonic()
+        beat = self.notices.heartbeat_monotonic(name) or 0.0
         spawned = self._spawned[name]
         silent = now - max(beat, spawned)
         # Before its first beat a worker is still importing torch and building its model:

@@ -19,6 +19,7 @@ _POLICY_DONE = "policy_done"
 _LABELS_DUE = "labels_due"
 _SERVER_PORT = "server_port"
 _HEARTBEAT = "heartbeat_"  # + the worker's name
+_HEARTBEAT_MONOTONIC = "heartbeat_monotonic_"  # + the worker's name
 
 
 @dataclass(frozen=True)
@@ -92,10 +93,20 @@ class Notices:
         port = self.store.get_meta(_SERVER_PORT)
         return None if port is None else int(port)
 
-    def report_heartbeat(self, worker: str, at: float) -> None:
-        """``worker`` is alive and polling at time ``at`` (``time.time()``)."""
+    def report_heartbeat(self, worker: str, at: float, monotonic: float | None = None) -> None:
+        """``worker`` is alive at time ``at`` (``time.time()``, for people) and ``monotonic``
+        (``time.monotonic()``, this machine's clock that neither steps nor counts a suspend:
+        what the run's watcher compares)."""
         self.store.set_meta(_HEARTBEAT + worker, float(at))
+        if monotonic is not None:
+            self.store.set_meta(_HEARTBEAT_MONOTONIC + worker, float(monotonic))
 
     def heartbeat(self, worker: str) -> float | None:
+        """The wall time of ``worker``'s newest heartbeat."""
         at = self.store.get_meta(_HEARTBEAT + worker)
+        return None if at is None else float(at)
+
+    def heartbeat_monotonic(self, worker: str) -> float | None:
+        """The monotonic time of ``worker``'s newest heartbeat (this machine's clock)."""
+        at = self.store.get_meta(_HEARTBEAT_MONOTONIC + worker)
         return None if at is None else float(at)
