@@ -954,3 +954,28 @@ def test_a_local_page_answers_only_to_local_host_names(client: Client) -> None:
         assert status == 403 and b"local address" in body, (host, status)
     for host in (f"127.0.0.1:{port}", f"localhost:{port}", "localhost"):
         assert client.request("GET", "/api/status", headers={"Host": host})[0] == 200, host
+
+
+@pytest.mark.slow
+def test_rlhp_label_stops_with_one_line_when_its_run_directory_vanishes(run_dir: Path) -> None:
+    """The store or the clip folder removed under a serving page: it stops, with one line and
+    exit code 2, within a few seconds; before, it kept answering 204s and logging render
+    failures."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
+         "--token", TOKEN],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout.readline().startswith("labelling page: ")
+        for path in sorted(run_dir.iterdir(), reverse=True):
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 2, err[-1000:]
+    lines = [line for line in err.splitlines() if line.startswith("rlhp: error:")]
+    assert len(lines) == 1 and "is gone; the labelling page stopped" in lines[0], err[-1000:]

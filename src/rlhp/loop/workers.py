@@ -200,6 +200,7 @@ def _server(
         with Store(run_dir, create=False) as store:
             Notices(store).report_server_port(server.port)
         while not stop():
+            server.check()
             time.sleep(POLL_SECONDS)
     finally:
         server.stop()

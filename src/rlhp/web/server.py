@@ -180,13 +180,20 @@ class LabelServer:
         self.store.close()
 
     def serve_forever(self) -> None:
-        """Serve until interrupted (Ctrl-C), then stop."""
+        """Serve until interrupted (Ctrl-C), then stop; :class:`RlhpError` if the run's store
+        or clip folder vanishes meanwhile (nothing could be served or stored any more)."""
         self.start()
         try:
             while not self._stopping.wait(1.0):
-                pass
+                self.check()
         finally:
             self.stop()
+
+    def check(self) -> None:
+        """Raise :class:`RlhpError` if the run's store or its clip folder is gone."""
+        for path, what in ((self.store.path, "store"), (self.renderer.clips_dir, "clip folder")):
+            if not path.exists():
+                raise RlhpError(f"the run's {what} {path} is gone; the labelling page stopped")
 
     def __enter__(self) -> LabelServer:
         return self.start()
