@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import sqlite3
 import threading
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rlhp.cli import main
@@ -174,3 +177,45 @@ def test_a_run_trains_on_top_of_imported_labels(tmp_path: Path, capsys) -> None:
     (tmp_path / "junk.zip").write_bytes(b"not a zip")
     assert main(["import", str(tmp_path / "junk.zip"), "--run-dir", str(tmp_path / "x")]) == 2
     assert "not an rlhp labels export" in capsys.readouterr().err
+
+
+def test_a_backup_finishes_while_another_connection_keeps_writing(tmp_path):
+    """A run's workers write every few seconds; a backup copied in small steps started again
+    at each write and, on a large store, never finished. It now takes one snapshot."""
+    from rlhp.store.backup import backup_store
+
+    run = tmp_path / "run"
+    with Store(run) as store:
+        store.set_meta("env_id", "Pendulum-v1")
+        with store._write() as c:  # ~24 MB of segments
+            blob = np.random.default_rng(0).bytes(200_000)
+            for _ in range(120):
+                c.execute("INSERT INTO meta(key, value) VALUES (?, ?)",
+                          (f"pad-{_}", json.dumps(blob.hex()[:200_000])))  # fmt: skip
+    stop = threading.Event()
+
+    def write() -> None:
+        con = sqlite3.connect(run / "rlhp.sqlite", timeout=60)
+        k = 0
+        while not stop.is_set():
+            con.execute("INSERT OR REPLACE INTO meta(key, value) VALUES ('beat', ?)", (str(k),))
+            con.commit()
+            k += 1
+            time.sleep(0.005)
+        con.close()
+
+    writer = threading.Thread(target=write)
+    writer.start()
+    result: list = []
+    copier = threading.Thread(
+        target=lambda: result.append(backup_store(run, tmp_path / "b.sqlite"))
+    )
+    try:
+        copier.start()
+        copier.join(30)
+        assert not copier.is_alive(), "the backup did not finish in 30 s beside a writer"
+    finally:
+        stop.set()
+        writer.join()
+        copier.join()
+    assert result and result[0].bytes > 20_000_000

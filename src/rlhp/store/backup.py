@@ -20,8 +20,12 @@ from rlhp.store.rundir import DB_NAME, RunDir
 
 # A run keeps this many of its own backups (the newest ones).
 KEEP = 2
-# Pages copied per step of the online backup; between steps the run's writers get the lock.
-PAGES_PER_STEP = 256
+# Pages copied per step of the online backup: all of them, in one step. A backup copied in
+# smaller steps starts again whenever another connection writes between two of them, and a run's
+# workers write every few seconds: on a large store it might never finish. In one step it reads
+# one snapshot (the store is in WAL mode, so the writers go on meanwhile), and a signal's
+# handler (SIGTERM's checkpoint) runs as soon as the step returns.
+PAGES_PER_STEP = -1
 
 
 @dataclass(frozen=True)
