@@ -170,6 +170,21 @@ def test_resume_falls_back_to_the_previous_checkpoint_and_says_so(tmp_path, agen
     assert checkpoints.state(found).env_steps == 100
 
 
+def test_after_a_fallback_the_good_checkpoint_is_kept_not_the_unreadable_one(tmp_path, agent):
+    """Resumed from the older of two checkpoints because the newest did not read back, the next
+    save keeps the newest two that read back: the one resumed from stays, the unreadable one
+    goes."""
+    checkpoints = Checkpoints(RunDir(tmp_path))
+    save_at(checkpoints, agent, 100)
+    newest = save_at(checkpoints, agent, 200)
+    (newest / "state.json").unlink()
+    assert checkpoints.latest() == tmp_path / "checkpoints" / "step-0000000100"
+    save_at(checkpoints, agent, 150)
+    kept = sorted(p.name for p in (tmp_path / "checkpoints").iterdir() if p.is_dir())
+    assert kept == ["step-0000000100", "step-0000000150"]
+    assert checkpoints.latest() == tmp_path / "checkpoints" / "step-0000000150"
+
+
 def test_a_version_1_checkpoint_without_a_manifest_still_reads(tmp_path):
     import shutil
 

@@ -10,6 +10,7 @@ if the newest is truncated or missing a file (and says so).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -166,8 +167,15 @@ class Checkpoints:
             try:
                 self.verify(ckpt)
             except UnreadableCheckpoint as exc:
+                # Set aside, so that keeping the newest two at the next save keeps two that
+                # read back, not this one in place of the good one resumed from.
+                aside = ckpt.with_name(name + ".unreadable")
+                with contextlib.suppress(OSError):
+                    shutil.rmtree(aside, ignore_errors=True)
+                    os.replace(ckpt, aside)
                 print(
-                    f"rlhp: checkpoint {name} is unreadable ({exc}); skipping it", file=sys.stderr
+                    f"rlhp: checkpoint {name} is unreadable ({exc}); skipping it",
+                    file=sys.stderr,
                 )
                 continue
             print(f"rlhp: resuming from checkpoint {name}", file=sys.stderr)
