@@ -75,6 +75,8 @@ def test_page_plays_both_clips_and_records_answers(tmp_path: Path) -> None:
         with playwright.sync_playwright() as p:
             browser, page, errors = open_page(p, server.url)
             try:
+                # The token moved from the address to the page's cookie at the first load.
+                assert page.evaluate("() => location.search") == ""
                 # The name a labeller typed earlier is kept in localStorage and used from the start.
                 page.evaluate("() => localStorage.setItem('rlhpLabeller', 'tester')")
                 page.reload()

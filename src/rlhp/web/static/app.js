@@ -13,6 +13,9 @@ const STATUS_EVERY_MS = 5000;
 const RETRY_EMPTY_MS = 2000;
 
 const token = new URLSearchParams(location.search).get("token") || "";
+// A token in the address has been set as this page's cookie by the server, which every request
+// and clip of the page then carries: keep it out of the address bar, the history and screenshots.
+if (token) history.replaceState(null, "", location.pathname + location.hash);
 const $ = (id) => document.getElementById(id);
 
 // The state the page is in; window.rlhp exposes it for the browser test and for curious users.
@@ -71,13 +74,9 @@ function say(text, isError = false) {
   el.classList.toggle("error", isError);
 }
 
-function withToken(url) {
-  return url + (url.includes("?") ? "&" : "?") + "token=" + encodeURIComponent(token);
-}
-
 async function loadClip(clip) {
   const image = new Image();
-  image.src = withToken(clip.url);
+  image.src = clip.url; // the cookie carries the token
   await image.decode();
   return image;
 }
