@@ -7,6 +7,7 @@ import json
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import threading
@@ -979,3 +980,75 @@ def test_rlhp_label_stops_with_one_line_when_its_run_directory_vanishes(run_dir:
     assert proc.returncode == 2, err[-1000:]
     lines = [line for line in err.splitlines() if line.startswith("rlhp: error:")]
     assert len(lines) == 1 and "is gone; the labelling page stopped" in lines[0], err[-1000:]
+
+
+# -- connections that ask nothing -------------------------------------------------------------
+
+
+def _connect(port: int, source: str = "127.0.0.1") -> socket.socket:
+    s = socket.create_connection(("127.0.0.1", port), timeout=10, source_address=(source, 0))
+    return s
+
+
+def _closed_within(s: socket.socket, seconds: float) -> bytes | None:
+    """What the server sent before closing ``s`` within ``seconds`` (None: still open)."""
+    s.settimeout(seconds)
+    got = b""
+    try:
+        while True:
+            chunk = s.recv(4096)
+            if not chunk:
+                return got
+            got += chunk
+    except TimeoutError:
+        return None
+    except ConnectionResetError:
+        return got
+
+
+def test_a_connection_that_sends_nothing_or_half_a_header_is_closed(server, monkeypatch):
+    import rlhp.web.guard as guard
+
+    monkeypatch.setattr(guard, "HEADER_SECONDS", 1.0)
+    idle = _connect(server.port)
+    half = _connect(server.port)
+    half.sendall(b"GET /api/status HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ")
+    try:
+        assert _closed_within(idle, 5) is not None, "an idle connection stayed open"
+        answer = _closed_within(half, 5)
+        assert answer is not None and answer.startswith(b"HTTP/1.1 408"), answer
+    finally:
+        idle.close()
+        half.close()
+
+
+def test_a_huge_request_header_is_refused(server):
+    s = _connect(server.port)
+    try:
+        s.sendall(b"GET /api/status HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: " + b"a" * 100_000)
+        answer = _closed_within(s, 10)
+        assert answer is not None and answer.startswith(b"HTTP/1.1 431"), answer
+    finally:
+        s.close()
+
+
+def test_valid_requests_are_answered_beside_hundreds_of_idle_connections(client: Client):
+    """300 connections from four other addresses that send nothing (past the old limit of 256
+    connections, which then answered every request 503); one address holds no more than its
+    share, and the page still answers its own labeller at once."""
+    import rlhp.web.guard as guard
+
+    idle = []
+    try:
+        for k in range(300):
+            idle.append(_connect(client.server.port, f"127.0.0.{2 + k % 4}"))
+        time.sleep(0.5)
+        started = time.monotonic()
+        assert client.request("GET", "/api/status")[0] == 200
+        assert time.monotonic() - started < 2.0
+        # Each address got at most its share: the rest were closed at once.
+        dropped = sum(_closed_within(s, 0.05) is not None for s in idle[: 8 * guard.MAX_PER_CLIENT])
+        assert dropped >= 300 - 4 * guard.MAX_PER_CLIENT
+    finally:
+        for s in idle:
+            s.close()

@@ -24,10 +24,12 @@ keep-alive connections after :data:`KEEP_ALIVE_SECONDS`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import re
+import resource
 import secrets
 import socket
 import threading
@@ -47,6 +49,7 @@ from rlhp.store.notices import Notices
 from rlhp.store.rundir import RunDir
 from rlhp.web.app import MAX_BODY_BYTES, build_app
 from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
+from rlhp.web.guard import GuardedProtocol
 from rlhp.web.invitations import Invitations
 
 log = logging.getLogger(__name__)
@@ -55,8 +58,9 @@ STATIC_DIR = Path(__file__).parent / "static"
 INSTRUCTIONS_FILE = "instructions.md"
 DEFAULT_INSTRUCTIONS = "Look at the clips and select the one in which better things happen."
 MAX_INSTRUCTIONS_BYTES = 20_000
-# Connections the server holds at once; beyond, uvicorn answers 503 at once.
-MAX_CONNECTIONS = 256
+# Connections the server holds at once; beyond, uvicorn answers 503 at once. One client address
+# holds at most rlhp.web.guard.MAX_PER_CLIENT of them, and an idle one lasts HEADER_SECONDS.
+MAX_CONNECTIONS = 4096
 # An idle keep-alive connection is closed after this long.
 KEEP_ALIVE_SECONDS = 15
 __all__ = ["MAX_BODY_BYTES", "LabelServer", "page_url", "serve", "server_url"]
@@ -358,11 +362,23 @@ def _model_status(model: dict[str, Any] | None) -> dict[str, Any] | None:
     }
 
 
+def _enough_file_descriptors(want: int) -> None:
+    """Raise this process's soft limit of open files to ``want`` where the hard one allows (a
+    common soft limit, 1,024, is below the connections the server holds)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard != resource.RLIM_INFINITY:
+        want = min(want, hard)
+    if soft != resource.RLIM_INFINITY and soft < want:
+        with contextlib.suppress(ValueError, OSError):
+            resource.setrlimit(resource.RLIMIT_NOFILE, (want, hard))
+
+
 class HttpService:
     """uvicorn serving an ASGI app from a socket bound at construction (so that the port is
     known, and taken, before :meth:`start`), in a background thread."""
 
     def __init__(self, host: str, port: int) -> None:
+        _enough_file_descriptors(MAX_CONNECTIONS + 256)
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
         self._socket = socket.socket(family, socket.SOCK_STREAM)
         try:
@@ -384,10 +400,11 @@ class HttpService:
                 log_config=None,  # the process's logging is the caller's, not uvicorn's
                 access_log=False,
                 lifespan="off",
-                # uvloop and httptools (rlhp's dependencies; not on Windows, uvloop), else the
-                # standard library's loop and h11: the same behaviour, slower.
+                # uvloop (an rlhp dependency, not on Windows), else the standard library's loop.
                 loop="auto",
-                http="auto",
+                # httptools' parser, with a deadline and a size for every request's header
+                # and a cap on one client's connections (rlhp.web.guard).
+                http=GuardedProtocol,
                 ws="none",
                 limit_concurrency=MAX_CONNECTIONS,
                 timeout_keep_alive=KEEP_ALIVE_SECONDS,
