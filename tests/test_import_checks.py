@@ -191,3 +191,18 @@ def test_an_existing_store_is_never_touched(tmp_path, capsys):
     assert main(["import", str(_export(tmp_path / "ok.zip")), "--run-dir", str(run)]) == 2
     assert "already has a store" in capsys.readouterr().err
     assert (run / "rlhp.sqlite").read_bytes() == before
+
+
+def test_a_damaged_compressed_member_is_one_line(tmp_path, capsys):
+    """A segment whose compressed bytes are damaged (zlib cannot inflate them, or their CRC is
+    wrong): one line, nothing behind. Found by benchmarks/fuzz_import.py."""
+    export = _export(tmp_path / "ok.zip", segments={1: _segment(length=400), 2: _segment()})
+    data = bytearray(export.read_bytes())
+    with zipfile.ZipFile(export) as zf:
+        info = zf.getinfo("segments/1.npz")
+    start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    for k in range(start + 5, start + min(info.compress_size, 60)):
+        data[k] ^= 0xFF
+    damaged = tmp_path / "damaged.zip"
+    damaged.write_bytes(bytes(data))
+    _refused(tmp_path, damaged, capsys, "segments/1.npz")

@@ -41,6 +41,7 @@ import sqlite3
 import tempfile
 import time
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -178,7 +179,12 @@ def _read_member(zf: zipfile.ZipFile, name: str, limit: int) -> bytes:
         raise _Bad(f"it has no {name}") from None
     if info.file_size > limit:
         raise _Bad(f"{name} is {info.file_size:,} bytes uncompressed, over the {limit:,} read")
-    return zf.read(info)
+    try:
+        return zf.read(info)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError,
+            NotImplementedError) as exc:  # fmt: skip
+        # A damaged or encrypted member, or a compression this Python cannot read.
+        raise _Bad(f"{name} cannot be read ({exc})") from None
 
 
 def _check_manifest(raw: bytes) -> dict[str, Any]:
