@@ -430,9 +430,8 @@ def test_the_lease_starts_when_the_clips_are_ready(run_dir: Path) -> None:
         server.stop()
 
 
-def test_a_query_that_cannot_be_rendered_is_left_out_not_a_500(run_dir: Path) -> None:
-    """Issue 12: /api/next answered 500 for a segment that could not be rendered, and the page
-    asked for the same leased query again, for ever."""
+def _server_that_cannot_render_one(run_dir: Path) -> tuple[LabelServer, int]:
+    """A started server whose first pending query's clips fail to render, and that query."""
     server = start_server(run_dir)
     broken = min(q.id for q in store_of(server).pending_queries())
     render = server.query_clips
@@ -443,6 +442,13 @@ def test_a_query_that_cannot_be_rendered_is_left_out_not_a_500(run_dir: Path) ->
         return render(query)
 
     server.query_clips = fail_for_one
+    return server, broken
+
+
+def test_a_query_that_cannot_be_rendered_is_left_out_not_a_500(run_dir: Path) -> None:
+    """Issue 12: /api/next answered 500 for a segment that could not be rendered, and the page
+    asked for the same leased query again, for ever."""
+    server, broken = _server_that_cannot_render_one(run_dir)
     client = Client(server)
     try:
         seen = []
@@ -899,16 +905,7 @@ def test_an_unrenderable_query_is_asked_again_not_waited_for(run_dir: Path) -> N
     from rlhp.feedback.schedule import LabelSchedule
     from rlhp.feedback.selection import make_selector
 
-    server = start_server(run_dir)
-    broken = min(q.id for q in store_of(server).pending_queries())
-    render = server.query_clips
-
-    def fail_for_one(query):
-        if query.id == broken:
-            raise RuntimeError("the simulator refuses this state")
-        return render(query)
-
-    server.query_clips = fail_for_one
+    server, broken = _server_that_cannot_render_one(run_dir)
     client = Client(server)
     try:
         status, pair = client.next("ann")
