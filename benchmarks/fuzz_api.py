@@ -24,7 +24,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-from common import machine
+from common import machine, write_result
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from rlhp.web.server import LabelServer  # noqa: E402
@@ -72,10 +72,8 @@ def main() -> None:
         server.stop()
     result = {"machine": machine(), "date": time.strftime("%Y-%m-%d"),
               "max_examples": args.max_examples, "runs": runs}  # fmt: skip
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "fuzz_api.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
+    write_result(Path(args.out) / "fuzz_api.json", result)
 
 
 if __name__ == "__main__":

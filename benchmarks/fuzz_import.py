@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from hypothesis import strategies as st
 
-from common import machine
+from common import machine, write_result
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from rlhp.core.errors import RlhpError  # noqa: E402
@@ -181,10 +181,8 @@ def main() -> None:
         "first_tracebacks": tracebacks[:5],
     }
     shutil.rmtree(work, ignore_errors=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "fuzz_import.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
+    write_result(Path(args.out) / "fuzz_import.json", result)
 
 
 if __name__ == "__main__":

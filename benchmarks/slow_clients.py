@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import machine
+from common import machine, write_result
 from rlhp.store import Store
 
 TOKEN = "slow-clients-benchmark-token"
@@ -113,10 +113,8 @@ def main() -> None:
             s.close()
         proc.terminate()
         proc.wait(30)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "slow_clients.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
+    write_result(Path(args.out) / "slow_clients.json", result)
 
 
 if __name__ == "__main__":
