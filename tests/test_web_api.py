@@ -773,6 +773,8 @@ def test_undo_takes_back_your_own_last_answer_within_the_window(run_dir: Path) -
         assert client.next("ann")[1]["query_id"] == qid
         status, again = client.label(qid, "right", "ann")
         assert status == 200 and again["judgement"] == "right"
+        # A new id: the one taken back names the answer that was taken back, never another.
+        assert again["label_id"] > label["label_id"]
         with store_of(server) as store:
             old = store._read("SELECT id FROM labels WHERE id=?", (again["label_id"],))[0]
         # Too late: the window is measured from the answer.

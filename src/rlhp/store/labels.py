@@ -17,6 +17,9 @@ from rlhp.store.records import (
     UnknownQuery,
 )
 
+# The store's meta key of the highest label id taken back: new ids start above it.
+ID_FLOOR_KEY = "label_id_floor"
+
 
 class LabelTable(QueryTable):
     def add_label(
@@ -96,9 +99,13 @@ class LabelTable(QueryTable):
                             f"query {query_id}: the lease of {labeller} expired and the query "
                             "went to another labeller"
                         )
+            # A new id above every id ever given, an undone one too: an id names one answer.
+            top = c.execute("SELECT COALESCE(MAX(id), 0) AS m FROM labels").fetchone()["m"]
+            floor = c.execute("SELECT value FROM meta WHERE key=?", (ID_FLOOR_KEY,)).fetchone()
+            new_id = max(int(top), json.loads(floor["value"]) if floor else 0) + 1
             cur = c.execute(
-                "INSERT INTO labels(query_id, tiers, labeller, created) VALUES (?, ?, ?, ?)",
-                (int(query_id), judgement.to_json(), labeller, now),
+                "INSERT INTO labels(id, query_id, tiers, labeller, created) VALUES (?, ?, ?, ?, ?)",
+                (new_id, int(query_id), judgement.to_json(), labeller, now),
             )
             c.execute(
                 "DELETE FROM leases WHERE query_id=? AND labeller=?", (int(query_id), labeller)
@@ -163,6 +170,15 @@ class LabelTable(QueryTable):
                 )
             query_id = int(row["query_id"])
             c.execute("DELETE FROM labels WHERE id=?", (int(label_id),))
+            floor = c.execute("SELECT value FROM meta WHERE key=?", (ID_FLOOR_KEY,)).fetchone()
+            c.execute(
+                "INSERT INTO meta(key, value) VALUES (?, ?) "
+                "ON CONFLICT(key) DO UPDATE SET value=excluded.value",
+                (
+                    ID_FLOOR_KEY,
+                    json.dumps(max(int(label_id), json.loads(floor["value"]) if floor else 0)),
+                ),
+            )
             c.execute("UPDATE queries SET status='pending' WHERE id=?", (query_id,))
             c.execute(
                 "INSERT INTO leases(query_id, labeller, expires) VALUES (?, ?, ?) "
