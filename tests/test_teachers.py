@@ -142,3 +142,33 @@ def test_a_function_that_changes_its_segments_changes_no_stored_one(tmp_path):
         again = store.get_segments(ids)
         np.testing.assert_array_equal(again[0].obs, before[0])
         np.testing.assert_array_equal(again[1].true_rewards, before[1])
+
+
+@pytest.mark.slow
+def test_a_teacher_file_is_kept_by_its_absolute_path_and_named_on_resume(tmp_path):
+    """A run started with python:teacher.py:judge from one directory resumes from another
+    (before, the relative path was looked for in the new directory), saying which code it runs."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    here, elsewhere = tmp_path / "here", tmp_path / "elsewhere"
+    here.mkdir()
+    elsewhere.mkdir()
+    (here / "teacher.py").write_text(
+        "def judge(left, right):\n    return float(left.true_rewards.sum() - right.true_rewards.sum())\n"
+    )
+    run = tmp_path / "run"
+    train = [sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "1200",
+             "--labels", "8", "--sync", "--no-progress", "--eval-every", "100000",
+             "--teacher", "python:teacher.py:judge", "--run-dir", str(run)]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    first = subprocess.run(train, cwd=here, capture_output=True, text=True, timeout=300, env=env)
+    assert first.returncode == 0, first.stderr[-2000:]
+    saved = json.loads((run / "config.json").read_text())["teacher"]
+    assert saved == f"python:{here / 'teacher.py'}:judge"
+    again = subprocess.run([*train, "--resume"], cwd=elsewhere, capture_output=True, text=True,
+                           timeout=300, env=env)  # fmt: skip
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert f"resuming with the run's teacher {saved}" in again.stderr

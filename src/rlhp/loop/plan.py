@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +35,14 @@ class Plan:
     teacher: Teacher | Crowd | None
 
 
+def _absolute_teacher(spec: str) -> str:
+    """``python:FILE.py:FUNC`` with FILE absolute (other teachers as they are)."""
+    parts = spec.split(":")
+    if len(parts) == 3 and parts[0] == "python" and parts[1].endswith(".py"):
+        parts[1] = str(Path(parts[1]).expanduser().resolve())
+    return ":".join(parts)
+
+
 def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
     """Validate a run; raises :class:`RlhpError` before anything is written."""
     cfg.validate()
@@ -54,7 +63,15 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
         cfg = TrainConfig.from_dict(saved)
         # Where the run is now (it may have been moved or copied since it was started).
         cfg.run_dir = str(rundir.root)
-    elif rundir.is_run():
+        if cfg.teacher.startswith("python:") and cfg.reward == "learned":
+            # Resuming imports code named by the run directory: say whose.
+            print(f"rlhp: resuming with the run's teacher {cfg.teacher} (its code is imported)",
+                  file=sys.stderr)  # fmt: skip
+    else:
+        # A teacher given as a file is kept by its absolute path, so that the run resumes
+        # with the same file from any directory.
+        cfg.teacher = _absolute_teacher(cfg.teacher)
+    if not resume and rundir.is_run():
         seeded = seeded_env(rundir.root)  # `rlhp import` put labels there for a new run
         if seeded is None:
             raise RlhpError(
