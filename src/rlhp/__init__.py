@@ -40,7 +40,6 @@ _MOVED = {
     "rlhp.errors": "rlhp.core.errors",
     "rlhp.segments": "rlhp.core.segments",
     "rlhp.durable": "rlhp.core.durable",
-    "rlhp.feedback.judgements": "rlhp.core.judgements",
     "rlhp.rundir": "rlhp.store.rundir",
     "rlhp.progress": "rlhp.store.notices",
     "rlhp.presets": "rlhp.envs.presets",
