@@ -17,6 +17,8 @@ import argparse
 import contextlib
 import http.client
 import json
+import os
+import re
 import socket
 import subprocess
 import sys
@@ -35,12 +37,11 @@ TOKEN = "slow-clients-benchmark-token"
 
 def _serve(run_dir: Path) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
-         "--token", TOKEN],
-        stdout=subprocess.PIPE, text=True,
+        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
+        stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": TOKEN},
     )  # fmt: skip
     line = proc.stdout.readline() if proc.stdout else ""
-    return proc, int(line.rsplit(":", 1)[1].split("/")[0])
+    return proc, int(re.search(r"http://[^/]+:(\d+)/", line).group(1))
 
 
 def main() -> None:

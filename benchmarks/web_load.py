@@ -24,6 +24,8 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
+import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -238,13 +240,12 @@ def main() -> int:
         print(f"prepared {args.pending} pairs over {args.segments} rendered clips "
               f"in {time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
         server = subprocess.Popen(
-            [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
-             "--token", TOKEN],
-            stdout=subprocess.PIPE, text=True,
+            [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
+            stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": TOKEN},
         )  # fmt: skip
         try:
             line = server.stdout.readline() if server.stdout else ""
-            port = int(line.rsplit(":", 1)[1].split("/")[0])
+            port = int(re.search(r"http://[^/]+:(\d+)/", line).group(1))
             names = [f"l{k:02d}" for k in range(args.labellers)]
             groups = [names[i :: args.client_processes] for i in range(args.client_processes)]
             start = time.perf_counter()

@@ -30,7 +30,7 @@ def test_each_algorithm_trains_on_the_learned_reward(tmp_path, algo):
     assert summary["algo"] == algo
     assert 0 < summary["env_steps"] <= STEPS
     assert summary["labels_used"] == LABELS
-    policy = next((tmp_path / "run" / "checkpoints").glob("step-*/policy.zip"))
+    policy = next((tmp_path / "run" / "checkpoints").glob("step-*/agent.pt"))
     assert policy.stat().st_size > 0
 
 

@@ -169,7 +169,9 @@ def test_a_version_1_run_killed_mid_run_resumes_under_this_code(tmp_path):
     v1_labels = old.execute("SELECT id, query_id, judgement, labeller FROM labels").fetchall()
     old.close()
     summary = train(
-        TrainConfig(env_id="Pendulum-v1", run_dir=str(run_dir), progress=False), resume=True
+        TrainConfig(env_id="Pendulum-v1", run_dir=str(run_dir), progress=False),
+        resume=True,
+        trust=True,  # its checkpoint is in pickle files
     )
     assert summary["env_steps"] == 12_000 and summary["labels_used"] == 40
     store = Store(run_dir, create=False)

@@ -96,9 +96,8 @@ def test_a_run_with_demonstrations_clones_them_and_prefers_their_clips(tmp_path)
 def test_after_cloning_the_observation_statistics_stay_the_demonstrations(tmp_path):
     """The clone acts on observations normalised with the demonstrations' statistics; were
     they to run on, the agent's own first states would change what the clone sees."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
     from rlhp.feedback.demos import FixedStats
+    from rlhp.loop.saving import load_normalizer
 
     # InvertedPendulum's PPO runs under VecNormalize; a demonstrator that pushes against the tilt.
     act = lambda obs: np.clip([2.0 * obs[1] + 0.3 * obs[3]], -3.0, 3.0)  # noqa: E731
@@ -118,8 +117,8 @@ def test_after_cloning_the_observation_statistics_stay_the_demonstrations(tmp_pa
     np.testing.assert_array_equal(run.train_env.obs_rms.var, var)
     assert run.train_env.ret_rms.count > returns_seen + 2_000  # rewards' statistics still run
     # A resumed run keeps them fixed: the checkpoint holds the fixed statistics.
-    (saved,) = (tmp_path / "r").rglob("vecnormalize.pkl")
-    loaded = VecNormalize.load(str(saved), run.reward_env)
+    (saved,) = (tmp_path / "r").rglob("normalizer.json")
+    loaded = load_normalizer(saved.parent, run.reward_env)
     assert isinstance(loaded.obs_rms, FixedStats)
     np.testing.assert_array_equal(loaded.obs_rms.mean, mean)
 

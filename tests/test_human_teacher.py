@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import socket
 import subprocess
 import sys
@@ -43,9 +42,10 @@ def test_a_person_on_the_page_teaches_the_run(tmp_path):
     )  # fmt: skip
     url = None
     for line in proc.stdout:
-        match = re.search(r"labelling page: (\S+)", line)
-        if match:
-            url = match.group(1)
+        if line.startswith("labelling page: "):
+            # Not a terminal: the address is printed without its token, which is in the file.
+            assert "token" not in line.split("(")[0], line
+            url = (run_dir / "page.url").read_text().strip()
             break
     assert url is not None, proc.stderr.read()
     parts = urlsplit(url)

@@ -151,13 +151,13 @@ def test_checkpoints_keep_the_last_two_and_leave_nothing_half_written(tmp_path, 
     assert (checkpoints.root / "LATEST").read_text() == "step-0000000300"
 
 
-@pytest.mark.parametrize("damage", ["truncate policy.zip", "delete state.json"])
+@pytest.mark.parametrize("damage", ["truncate agent.pt", "delete state.json"])
 def test_resume_falls_back_to_the_previous_checkpoint_and_says_so(tmp_path, agent, capsys, damage):
     checkpoints = Checkpoints(RunDir(tmp_path))
     save_at(checkpoints, agent, 100)
     newest = save_at(checkpoints, agent, 200)
-    if damage == "truncate policy.zip":
-        policy = newest / "policy.zip"
+    if damage == "truncate agent.pt":
+        policy = newest / "agent.pt"
         policy.write_bytes(policy.read_bytes()[: policy.stat().st_size // 2])
     else:
         (newest / "state.json").unlink()
@@ -230,7 +230,7 @@ def test_checkpoint_files_and_directories_are_fsynced(tmp_path, agent, monkeypat
     paths = fsynced_paths(monkeypatch)
     final = save_at(Checkpoints(RunDir(tmp_path)), agent, 100)
     tmp = str(final) + ".tmp"
-    for name in ("policy.zip", "state.json", "MANIFEST.json"):
+    for name in ("agent.pt", "agent.json", "state.json", "MANIFEST.json"):
         assert f"{tmp}/{name}" in paths, name
     assert tmp in paths  # the new directory's entries
     assert str(tmp_path / "checkpoints") in paths  # the rename into place

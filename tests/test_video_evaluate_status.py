@@ -5,13 +5,11 @@ from __future__ import annotations
 import csv
 import json
 import os
-import pickle
 import shutil
 import signal
 import subprocess
 import sys
 import time
-import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -197,12 +195,15 @@ def test_a_longer_run_is_the_same_run_up_to_the_shorter_runs_end(tmp_path):
         return tmp_path / name / "checkpoints" / "step-0000001024"
 
     short, long = run("short", 1024, 512), run("long", 2048, 1024)
-    members = [zipfile.ZipFile(d / "policy.zip").read("policy.pth") for d in (short, long)]
-    assert members[0] == members[1]  # the weights, byte for byte
-    stats = [pickle.loads((d / "vecnormalize.pkl").read_bytes()).obs_rms for d in (short, long)]
-    assert stats[0].count == stats[1].count
-    np.testing.assert_array_equal(stats[0].mean, stats[1].mean)
-    np.testing.assert_array_equal(stats[0].var, stats[1].var)
+    import torch
+
+    weights = [torch.load(d / "agent.pt", weights_only=True)["params"] for d in (short, long)]
+    for name, tensor in weights[0]["policy"].items():
+        assert torch.equal(tensor, weights[1]["policy"][name]), name  # the weights, bit for bit
+    stats = [dict(np.load(d / "normalizer.npz")) for d in (short, long)]
+    assert stats[0].keys() == stats[1].keys()
+    for name, array in stats[0].items():
+        np.testing.assert_array_equal(array, stats[1][name], err_msg=name)
 
 
 def test_evaluate_an_older_checkpoint(pendulum, capsys):

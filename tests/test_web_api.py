@@ -7,6 +7,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import psutil
 import pytest
 
 from rlhp.cli import main
@@ -675,17 +677,22 @@ def test_fuzzing_the_openapi_description_finds_no_server_error(tmp_path: Path) -
 
 
 @pytest.mark.slow
-def test_rlhp_label_serves_a_run_and_prints_its_url(run_dir: Path) -> None:
+def test_rlhp_label_serves_a_run_and_keeps_its_token_out_of_logs_and_argv(run_dir: Path) -> None:
+    """The token comes in RLHP_TOKEN (not the command line, which `ps` shows everyone); where
+    the output is not a terminal the printed address leaves it out and names the file, readable
+    by its owner only, that holds the address with it."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
-         "--token", TOKEN],
-        stdout=subprocess.PIPE, text=True,
+        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
+        stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": TOKEN},
     )  # fmt: skip
     try:
         line = proc.stdout.readline()
         assert line.startswith("labelling page: http://127.0.0.1:")
-        url = line.split(": ", 1)[1].strip()
+        assert TOKEN not in line and str(run_dir / "page.url") in line
+        assert TOKEN not in " ".join(psutil.Process(proc.pid).cmdline())
+        url = (run_dir / "page.url").read_text().strip()
         assert url.endswith(f"/?token={TOKEN}")
+        assert (run_dir / "page.url").stat().st_mode & 0o777 == 0o600
         port = int(url.split(":")[2].split("/")[0])
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
         conn.request("GET", "/api/status", headers={"X-Rlhp-Token": TOKEN})
@@ -695,6 +702,17 @@ def test_rlhp_label_serves_a_run_and_prints_its_url(run_dir: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+def test_rlhp_label_takes_no_token_on_its_command_line(run_dir: Path, tmp_path, capsys) -> None:
+    assert main(["label", str(run_dir), "--token", TOKEN]) == 2
+    err = capsys.readouterr().err
+    assert "RLHP_TOKEN" in err and "--token-file" in err and len(err.splitlines()) == 1
+    assert main(["label", str(run_dir), "--token-file", str(tmp_path / "none")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    (tmp_path / "empty").write_text("\n")
+    assert main(["label", str(run_dir), "--token-file", str(tmp_path / "empty")]) == 2
+    assert "is empty" in capsys.readouterr().err
 
 
 def test_an_invitation_decides_who_labels_whatever_name_is_sent(run_dir: Path, capsys) -> None:
@@ -962,8 +980,7 @@ def test_rlhp_label_stops_with_one_line_when_its_run_directory_vanishes(run_dir:
     exit code 2, within a few seconds; before, it kept answering 204s and logging render
     failures."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0",
-         "--token", TOKEN],
+        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -979,6 +996,33 @@ def test_rlhp_label_stops_with_one_line_when_its_run_directory_vanishes(run_dir:
     assert proc.returncode == 2, err[-1000:]
     lines = [line for line in err.splitlines() if line.startswith("rlhp: error:")]
     assert len(lines) == 1 and "is gone; the labelling page stopped" in lines[0], err[-1000:]
+
+
+@pytest.mark.slow
+def test_rlhp_label_exits_on_sigterm_after_rendering_a_classic_control_clip(tmp_path: Path) -> None:
+    """Pendulum's renderer is pygame, and SDL takes SIGTERM for itself when it starts unless
+    told not to: a page that had rendered one clip kept serving after SIGTERM, for ever."""
+    make_run(tmp_path, env_id="Pendulum-v1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "label", str(tmp_path), "--port", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        env={**os.environ, "RLHP_TOKEN": TOKEN},
+    )  # fmt: skip
+    try:
+        port = int(re.search(r"http://[^/]+:(\d+)/", proc.stdout.readline()).group(1))
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+        conn.request("GET", "/api/next?labeller=ann", headers={"X-Rlhp-Token": TOKEN})
+        response = conn.getresponse()
+        assert response.status == 200 and len(json.loads(response.read())["clips"]) == 2
+        conn.close()
+        started = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=15)
+        assert time.monotonic() - started < 10
+        assert proc.returncode in (-signal.SIGTERM, 143)
+    finally:
+        proc.kill()
+        proc.wait()
 
 
 # -- connections that ask nothing -------------------------------------------------------------

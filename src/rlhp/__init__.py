@@ -11,6 +11,7 @@ import importlib
 import importlib.abc
 import importlib.machinery
 import importlib.util
+import os
 import sys
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
@@ -22,6 +23,12 @@ if TYPE_CHECKING:
     from rlhp.readers.api import LearnedReward, LoadedRun, load
 
 _LAZY = {"load", "LearnedReward", "LoadedRun"}
+
+# SDL (pygame: the renderer of Gymnasium's classic-control and Box2D envs) takes SIGINT and
+# SIGTERM for itself when it starts, unless told not to: a process that had rendered one
+# Pendulum clip then ignored SIGTERM for ever. Every rlhp process stops on SIGTERM, so SDL is
+# told not to, in this process and the workers it starts.
+os.environ.setdefault("SDL_NO_SIGNAL_HANDLERS", "1")
 
 
 def __getattr__(name: str) -> Any:

@@ -102,9 +102,21 @@ def eval_deterministic(args: argparse.Namespace) -> bool | None:
     return None if value is None else bool(opt.convert(value))
 
 
+TRUST_HELP = (
+    "load checkpoints that an earlier rlhp wrote as pickle files (policy.zip): loading a pickle "
+    "runs any code its writer put in it, so only for a run directory whose source you trust"
+)
+
+
+def add_trust_argument(p: argparse.ArgumentParser) -> None:
+    """``--trust``: of every command that loads a run's agent."""
+    p.add_argument("--trust", action="store_true", help=TRUST_HELP)
+
+
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
-    """``RUN_DIR`` and ``--checkpoint STEP``: the arguments of the commands that read a run."""
+    """``RUN_DIR``, ``--checkpoint STEP`` and ``--trust``: of the commands that read a run."""
     p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")
+    add_trust_argument(p)
     p.add_argument(
         "--checkpoint",
         type=int,

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rlhp.cli.args import add_trust_argument
 from rlhp.core.durable import refuse_existing
 from rlhp.core.errors import RlhpError
 from rlhp.readers.demos import record_demos
@@ -16,7 +17,9 @@ def _demos_command(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise RlhpError(f"--episodes must be positive, got {args.episodes}")
     out = refuse_existing(args.out or Path(args.run_dir) / f"demos-{args.episodes}.npz")
-    demos = record_demos(args.run_dir, args.episodes, args.seed)  # after the check: not wasted
+    demos = record_demos(
+        args.run_dir, args.episodes, args.seed, args.trust
+    )  # after the check: not wasted
     demos.save(out)
     returns = [ep.true_return for ep in demos.episodes]
     print(
@@ -38,4 +41,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=7_000_000, help="seed of the first episode")
     p.add_argument("--out", default=None, help="the file (default RUN_DIR/demos-N.npz)")
+    add_trust_argument(p)
     p.set_defaults(func=_demos_command)

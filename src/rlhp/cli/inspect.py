@@ -78,7 +78,9 @@ def _evaluate_command(args: argparse.Namespace) -> int:
             raise RlhpError("--as-final evaluates the final checkpoint; leave out --checkpoint")
         seed, episodes = final_evaluation(args.run_dir)
     deterministic = eval_deterministic(args)
-    result = evaluate_run(args.run_dir, args.checkpoint, episodes, seed, deterministic)
+    result = evaluate_run(
+        args.run_dir, args.checkpoint, episodes, seed, deterministic, trust=args.trust
+    )
     print(json.dumps(result, indent=2) if args.json else format_evaluation(result))
     return 0
 

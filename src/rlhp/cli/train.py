@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from rlhp.cli.args import add_config_options, values_given
+from rlhp.cli.args import add_config_options, add_trust_argument, values_given
 from rlhp.config import DEFAULT_ENV, DEFAULT_LABELS, DEFAULT_STEPS, TrainConfig
 from rlhp.loop.run import train
 
@@ -26,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_config_options(p)
     # What the command does with the run, not part of the run's config.
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    add_trust_argument(p)
     p.add_argument(
         "--host",
         default="127.0.0.1",
@@ -49,7 +50,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def _train(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    summary = train(cfg, resume=args.resume, host=args.host, port=args.port)
+    summary = train(cfg, resume=args.resume, host=args.host, port=args.port, trust=args.trust)
     print(
         f"done: {summary['env']} {summary['reward']} reward, {summary['env_steps']} steps, "
         f"{summary['labels_used']} labels, true return {summary['true_return']:.1f} "

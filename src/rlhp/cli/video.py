@@ -67,7 +67,7 @@ def _video_command(args: argparse.Namespace) -> int:
         seconds = GIF_SECONDS
     find_checkpoint(open_run(args.run_dir)[0].root, args.checkpoint)  # bad input first
     prepare_rendering()
-    run = load(args.run_dir, args.checkpoint)
+    run = load(args.run_dir, args.checkpoint, trust=args.trust)
     suffix = ".gif" if gif else ".mp4"
     default = RunDir(args.run_dir).videos / f"policy-{run.checkpoint.name}{suffix}"
     out = Path(args.out) if args.out else default

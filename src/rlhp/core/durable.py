@@ -49,8 +49,12 @@ def fsync_tree(root: str | Path) -> None:
         fsync_dir(dirpath)
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Replace ``path`` with ``data``: a reader sees the old file or the new one, never half."""
+def atomic_write_bytes(path: str | Path, data: bytes, mode: int = 0o644) -> None:
+    """Replace ``path`` with ``data``: a reader sees the old file or the new one, never half.
+
+    ``mode``: the new file's permissions (``0o600`` for a secret: no moment where others can
+    read it, since the file is private from its creation).
+    """
     path = Path(path)
     # A temporary name of its own (two writers at once must not share one), removed on failure.
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -59,7 +63,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -67,8 +71,8 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     fsync_dir(path.parent)
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
+def atomic_write_text(path: str | Path, text: str, mode: int = 0o644) -> None:
+    atomic_write_bytes(path, text.encode(), mode)
 
 
 def disk_error_message(exc: OSError, run_dir: str | Path) -> str:

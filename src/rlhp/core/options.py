@@ -167,6 +167,7 @@ ENVIRONMENT: dict[str, tuple[str, str]] = {
         "seconds a worker may stay silent before it is taken for hung and restarted",
     ),
     "RLHP_TEACHER_TIME_LIMIT": ("60", "seconds a python:MODULE:FUNC teacher may take an answer"),
+    "RLHP_TOKEN": ("", "the labelling page's access token for rlhp label (default: a new one)"),
     "RLHP_PROGRESS_SECONDS": (
         "30",
         "seconds between progress lines where the output is not a terminal",

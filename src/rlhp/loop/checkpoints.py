@@ -6,6 +6,12 @@ disk, not only in the page cache, when a power loss comes), and named in ``check
 Its ``MANIFEST.json``, written last, lists each file's size and SHA-256. The last two checkpoints
 are kept: a resume takes the newest one that reads back whole and falls back to the one before
 if the newest is truncated or missing a file (and says so).
+
+The agent, its normaliser and its replay buffer are saved as tensors, arrays and JSON
+(:mod:`rlhp.loop.saving`), so that opening a run directory someone else wrote runs none of their
+code. Checkpoints written before that hold SB3's pickle files (``policy.zip``,
+``vecnormalize.pkl``, ``replay_buffer.pkl``); they load only when the caller says it trusts the
+directory (``--trust``, ``rlhp.load(..., trust=True)``).
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import os
 import shutil
 import sys
 import zipfile
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -25,7 +32,10 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from rlhp.agents.factory import algo_class
 from rlhp.core.durable import atomic_write_text, fsync_dir, fsync_tree
+from rlhp.core.errors import RlhpError
+from rlhp.loop import saving
 from rlhp.reward import RewardModel
 from rlhp.store.rundir import RunDir
 
@@ -87,9 +97,13 @@ class UnreadableCheckpoint(Exception):
 class Checkpoints:
     """Writes and finds the checkpoints of one run directory."""
 
+    AGENT = saving.AGENT
+    NORMALIZER = saving.NORMALIZER
+    REPLAY = saving.REPLAY
+    # What earlier rlhp wrote instead (SB3's pickles): read only when trusted.
     POLICY = "policy.zip"
-    REPLAY = "replay_buffer.pkl"
-    NORMALIZER = "vecnormalize.pkl"
+    PICKLED_REPLAY = "replay_buffer.pkl"
+    PICKLED_NORMALIZER = "vecnormalize.pkl"
     REWARD = "reward.pt"
     STATE = "state.json"
 
@@ -113,12 +127,12 @@ class Checkpoints:
         final, tmp, old = (self.root / n for n in (name, name + ".tmp", name + ".old"))
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
-        agent.save(tmp / self.POLICY)
-        if isinstance(agent, OffPolicyAlgorithm):
+        saving.save_agent(agent, tmp)
+        if isinstance(agent, OffPolicyAlgorithm) and agent.replay_buffer is not None:
             # SAC's replay buffer is part of its state: a resume without it starts from empty.
-            agent.save_replay_buffer(tmp / self.REPLAY)
+            saving.save_replay(agent.replay_buffer, tmp)
         if isinstance(train_env, VecNormalize):
-            train_env.save(str(tmp / self.NORMALIZER))
+            saving.save_normalizer(train_env, tmp)
         if model is not None:
             model.save(tmp / self.REWARD)
         (tmp / self.STATE).write_text(state.to_json())
@@ -154,6 +168,11 @@ class Checkpoints:
                 names.remove(latest)
                 names.insert(0, latest)
         return names
+
+    def newest(self) -> Path | None:
+        """The newest checkpoint directory, read back or not (``None`` if there is none)."""
+        names = self._names() if self.root.is_dir() else []
+        return self.root / names[0] if names else None
 
     def latest(self) -> Path | None:
         """The newest checkpoint that reads back whole (``None`` if there is none).
@@ -198,9 +217,8 @@ class Checkpoints:
                         )
                     if _sha256(path) != meta["sha256"]:
                         raise UnreadableCheckpoint(f"{file} does not match its checksum")
-            else:  # written before checkpoints had a manifest
-                if not zipfile.is_zipfile(ckpt / self.POLICY):
-                    raise UnreadableCheckpoint(f"{self.POLICY} is missing or not a zip file")
+            elif not zipfile.is_zipfile(ckpt / self.POLICY):  # written before manifests were
+                raise UnreadableCheckpoint(f"{self.POLICY} is missing or not a zip file")
             self.state(ckpt)
         except UnreadableCheckpoint:
             raise
@@ -209,3 +227,72 @@ class Checkpoints:
 
     def state(self, ckpt: Path) -> RunState:
         return RunState.from_json((ckpt / self.STATE).read_text())
+
+    # -- reading a checkpoint back ------------------------------------------------------------
+
+    @classmethod
+    def pickled(cls, ckpt: Path) -> bool:
+        """Whether ``ckpt`` was written by an earlier rlhp, in SB3's pickle files."""
+        return not (ckpt / cls.AGENT).exists() and (ckpt / cls.POLICY).exists()
+
+    @classmethod
+    def check_trusted(cls, ckpt: Path, trust: bool) -> None:
+        if not trust:
+            raise UntrustedCheckpoint(
+                f"checkpoint {ckpt} was written by an earlier rlhp as pickle files "
+                f"({cls.POLICY}), and loading a pickle runs any code its writer put in it; "
+                "if you trust where this run directory came from, add --trust "
+                "(from Python: trust=True)"
+            )
+
+    @classmethod
+    def normalizer(cls, ckpt: Path, venv: VecEnv, trust: bool = False) -> VecNormalize | None:
+        """The observation normaliser saved in ``ckpt``, on ``venv`` (``None`` if it has none)."""
+        if cls.pickled(ckpt):
+            if not (ckpt / cls.PICKLED_NORMALIZER).exists():
+                return None
+            cls.check_trusted(ckpt, trust)
+            return VecNormalize.load(str(ckpt / cls.PICKLED_NORMALIZER), venv)
+        if not (ckpt / cls.NORMALIZER).exists():
+            return None
+        try:
+            return saving.load_normalizer(ckpt, venv)
+        except saving.UnfitFile as exc:
+            raise RlhpError(f"checkpoint {ckpt}: {exc}") from exc
+
+    @classmethod
+    def agent(
+        cls,
+        ckpt: Path,
+        algo: str,
+        build: Callable[[], BaseAlgorithm],
+        trust: bool = False,
+        replay: bool = True,
+        **load_kwargs: Any,
+    ) -> BaseAlgorithm:
+        """The agent saved in ``ckpt``: ``build()`` makes it as the run's config says, and the
+        saved networks, optimisers, counters and (with ``replay``) replay buffer go into it.
+
+        ``load_kwargs`` (``env``, ``device``, ...) are for a checkpoint in SB3's pickle files,
+        which SB3 loads itself.
+        """
+        if cls.pickled(ckpt):
+            cls.check_trusted(ckpt, trust)
+            agent = algo_class(algo).load(ckpt / cls.POLICY, **load_kwargs)
+            pickled = ckpt / cls.PICKLED_REPLAY
+            if replay and pickled.exists() and isinstance(agent, OffPolicyAlgorithm):
+                agent.load_replay_buffer(pickled)
+            return agent
+        agent = build()
+        try:
+            saving.load_agent(agent, ckpt)
+            if replay and isinstance(agent, OffPolicyAlgorithm) and (ckpt / cls.REPLAY).exists():
+                assert agent.replay_buffer is not None
+                saving.load_replay(agent.replay_buffer, ckpt)
+        except saving.UnfitFile as exc:
+            raise RlhpError(f"checkpoint {ckpt}: {exc}") from exc
+        return agent
+
+
+class UntrustedCheckpoint(RlhpError):
+    """A checkpoint in pickle files, opened without saying that its writer is trusted."""

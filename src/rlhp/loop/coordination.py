@@ -10,6 +10,7 @@ and fitting steps inside are the same in both (:class:`rlhp.feedback.asking.Aske
 from __future__ import annotations
 
 import secrets
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -231,7 +232,7 @@ class AsyncCoordinator(Coordinator):
             self._wait_for_server(token)
 
     def _wait_for_server(self, token: str) -> None:
-        from rlhp.web.server import page_url  # deferred, as above
+        from rlhp.web.server import announce_page  # deferred, as above
 
         assert self.workers is not None
         deadline = time.time() + SERVER_START_SECONDS
@@ -244,7 +245,8 @@ class AsyncCoordinator(Coordinator):
             time.sleep(0.1)
         # A restarted server comes back at the address people were given.
         self.workers.kwargs["server"]["port"] = port
-        tqdm.write(f"labelling page: {page_url(self.host, port, token)}")
+        terminal = sys.stdout.isatty()
+        tqdm.write(announce_page(self.rundir.root, self.host, port, token, terminal))
 
     def stop(self) -> None:
         if self.workers is not None:

@@ -16,6 +16,7 @@ from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import EnvPreset
 from rlhp.feedback.demos import Demos
 from rlhp.feedback.teachers import Crowd, Teacher
+from rlhp.loop.checkpoints import Checkpoints
 from rlhp.loop.parts import run_teacher
 from rlhp.loop.warmup import obs_size
 from rlhp.reward import make_reward_model
@@ -33,6 +34,7 @@ class Plan:
     run_dir: Path
     resume: bool
     teacher: Teacher | Crowd | None
+    trust: bool = False  # a checkpoint in pickle files (an earlier rlhp's) may be loaded
 
 
 def _absolute_teacher(spec: str) -> str:
@@ -43,8 +45,12 @@ def _absolute_teacher(spec: str) -> str:
     return ":".join(parts)
 
 
-def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
-    """Validate a run; raises :class:`RlhpError` before anything is written."""
+def plan_run(cfg: TrainConfig, resume: bool = False, trust: bool = False) -> Plan:
+    """Validate a run; raises :class:`RlhpError` before anything is written.
+
+    ``trust``: a resume may load a checkpoint that an earlier rlhp wrote as pickle files (which
+    run their writer's code when loaded); without it such a run is refused.
+    """
     cfg.validate()
     cfg.apply_ablation()  # idempotent: a resumed run's saved config already has it applied
     rundir = RunDir(cfg.run_dir)
@@ -58,6 +64,9 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
             raise RlhpError(
                 f"cannot resume: {rundir.root} is a run on {saved['env_id']}, not {cfg.env_id}"
             )
+        newest = Checkpoints(rundir).newest()
+        if newest is not None and Checkpoints.pickled(newest):
+            Checkpoints.check_trusted(newest, trust)
         # Refuses a newer schema, changing nothing; migrates an older one (the run goes on).
         Store(rundir.root, create=False).close()
         cfg = TrainConfig.from_dict(saved)
@@ -108,4 +117,5 @@ def plan_run(cfg: TrainConfig, resume: bool = False) -> Plan:
     finally:
         env.close()
     teacher = run_teacher(cfg)  # a user's teacher function that cannot be imported stops here
-    return Plan(cfg=cfg, preset=preset, run_dir=rundir.root, resume=resume, teacher=teacher)
+    return Plan(cfg=cfg, preset=preset, run_dir=rundir.root, resume=resume, teacher=teacher,
+                trust=trust)  # fmt: skip

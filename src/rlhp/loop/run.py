@@ -24,11 +24,10 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from rlhp.agents.exploration import StateEntropyReward
-from rlhp.agents.factory import algo_class, make_agent, resolve_device
+from rlhp.agents.factory import make_agent, resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
 from rlhp.core.errors import RlhpError, Terminated
@@ -375,6 +374,24 @@ class Run:
 
     def _restore(self, ckpt: Path) -> None:
         saved = self.checkpoints.state(ckpt)
+        cfg, trust = self.cfg, self.plan.trust
+        normalizer = Checkpoints.normalizer(ckpt, self.reward_env, trust)
+        if normalizer is not None:
+            self.train_env = normalizer
+        self.agent = Checkpoints.agent(
+            ckpt,
+            cfg.algo,
+            lambda: make_agent(
+                cfg.algo, self.train_env, self.preset, cfg.seed, self._tb(), self.device
+            ),
+            trust,
+            env=self.train_env,
+            device=self.device,
+            tensorboard_log=self._tb(),
+        )
+        if self.model is not None and (ckpt / Checkpoints.REWARD).exists():
+            self.model.load(ckpt / Checkpoints.REWARD)
+        # After the agent is built: building it seeds torch's generator from the config.
         if saved.torch_rng is not None:
             torch.set_rng_state(torch.tensor(saved.torch_rng, dtype=torch.uint8))
         rng = self.coordinator.query_rng() if self.coordinator is not None else None
@@ -383,29 +400,22 @@ class Run:
         for name, value in vars(saved).items():  # the coordinator holds self.state: keep it
             setattr(self.state, name, value)
         self.reward_env.env_steps = saved.env_steps
-        normalizer = ckpt / Checkpoints.NORMALIZER
-        if normalizer.exists():
-            self.train_env = VecNormalize.load(str(normalizer), self.reward_env)
-        if self.model is not None and (ckpt / Checkpoints.REWARD).exists():
-            self.model.load(ckpt / Checkpoints.REWARD)
-        self.agent = algo_class(self.cfg.algo).load(
-            ckpt / Checkpoints.POLICY,
-            env=self.train_env,
-            device=self.device,
-            tensorboard_log=self._tb(),
-        )
-        replay = ckpt / Checkpoints.REPLAY
-        if replay.exists() and isinstance(self.agent, OffPolicyAlgorithm):
-            self.agent.load_replay_buffer(replay)
         kept = self.curve.drop_after(saved.env_steps)
         if kept is not None:
             self.state.evals = kept
 
 
 def train(
-    cfg: TrainConfig, resume: bool = False, host: str = "127.0.0.1", port: int = 0
+    cfg: TrainConfig,
+    resume: bool = False,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    trust: bool = False,
 ) -> dict[str, Any]:
     """Train an agent as ``cfg`` says; returns the summary also written to ``summary.json``.
+
+    ``trust``: a resume may load checkpoints that an earlier rlhp wrote as pickle files (loading
+    those runs their writer's code).
 
     Example:
         >>> from rlhp.config import TrainConfig
@@ -417,7 +427,7 @@ def train(
     if resume and rundir.is_run():
         lock.acquire()  # before plan_run opens (and may migrate) the store
     try:
-        plan = plan_run(cfg, resume)
+        plan = plan_run(cfg, resume, trust)
         if not lock.held:
             lock.acquire()
             if not resume and rundir.is_run() and seeded_env(rundir.root) is None:

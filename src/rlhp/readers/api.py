@@ -30,7 +30,7 @@ import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from rlhp.agents.factory import algo_class
+from rlhp.agents.factory import make_agent
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import EnvPreset
@@ -68,7 +68,9 @@ def list_checkpoints(run_dir: str | Path) -> dict[int, Path]:
     found = {}
     for path in root.iterdir():
         match = _CHECKPOINT.fullmatch(path.name)
-        if match and (path / Checkpoints.POLICY).is_file():
+        if match and any(
+            (path / name).is_file() for name in (Checkpoints.AGENT, Checkpoints.POLICY)
+        ):
             found[int(match.group(1))] = path
     return dict(sorted(found.items()))
 
@@ -186,16 +188,22 @@ class LoadedRun:
         return self.predict(obs)
 
 
-def load(run_dir: str | Path, checkpoint: int | None = None) -> LoadedRun:
+def load(run_dir: str | Path, checkpoint: int | None = None, trust: bool = False) -> LoadedRun:
     """Load a run's agent, normaliser and reward model from a checkpoint.
+
+    Loading runs none of the run directory's code: the agent is built from its config and the
+    saved tensors and arrays are put into it.
 
     Args:
         run_dir: the run directory (finished, interrupted or still running).
         checkpoint: the env step of the checkpoint (``checkpoints/step-NNNNNNNNNN``); the newest
             by default.
+        trust: load a checkpoint that an earlier rlhp wrote as pickle files (which runs any code
+            their writer put in them); refused without it.
 
     Raises:
-        RlhpError: not a run directory, or no such checkpoint.
+        RlhpError: not a run directory, no such checkpoint, a pickled checkpoint without
+            ``trust``, or saved files that do not fit the run's agent.
     """
     rundir, cfg = open_run(run_dir)
     ckpt = find_checkpoint(rundir.root, checkpoint)
@@ -205,14 +213,25 @@ def load(run_dir: str | Path, checkpoint: int | None = None) -> LoadedRun:
         env_steps = state.env_steps
     except (OSError, ValueError):
         env_steps = int(ckpt.name.split("-")[1])
-    agent = algo_class(cfg.algo).load(ckpt / Checkpoints.POLICY, device="cpu")
-    normalizer = None
-    if (ckpt / Checkpoints.NORMALIZER).exists():
-        # VecNormalize needs an env to load onto; it is used here only to normalise.
-        venv = DummyVecEnv([preset.make_env])
-        normalizer = VecNormalize.load(str(ckpt / Checkpoints.NORMALIZER), venv)
-        normalizer.training = False
-        normalizer.norm_reward = False
+    if Checkpoints.pickled(ckpt):
+        Checkpoints.check_trusted(ckpt, trust)  # before anything is built
+    # An env to build the agent and the normaliser on; neither keeps it.
+    venv = DummyVecEnv([preset.make_env])
+    try:
+        agent = Checkpoints.agent(
+            ckpt,
+            cfg.algo,
+            lambda: make_agent(cfg.algo, venv, preset, cfg.seed),
+            trust,
+            replay=False,  # for acting; a resume takes the buffer back
+            device="cpu",
+        )
+        agent.env = None
+        normalizer = Checkpoints.normalizer(ckpt, venv, trust)
+        if normalizer is not None:  # used here only to normalise
+            normalizer.training = False
+            normalizer.norm_reward = False
+    finally:
         venv.close()
     reward_model = None
     if cfg.reward == "learned" and (ckpt / Checkpoints.REWARD).exists():

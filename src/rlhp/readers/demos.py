@@ -10,9 +10,12 @@ from rlhp.feedback.demos import Demos, Episode
 from rlhp.readers.api import load
 
 
-def record_demos(run_dir: str | Path, episodes: int, seed: int) -> Demos:
-    """Episodes of a saved run's policy (deterministic), on the true reward, with states."""
-    loaded = load(run_dir)
+def record_demos(run_dir: str | Path, episodes: int, seed: int, trust: bool = False) -> Demos:
+    """Episodes of a saved run's policy (deterministic), on the true reward, with states.
+
+    ``trust``: as for :func:`rlhp.load`.
+    """
+    loaded = load(run_dir, trust=trust)
     env = loaded.preset.make_env()
     out = []
     try:

@@ -63,6 +63,7 @@ def evaluate_run(
     episodes: int | None = None,
     seed: int | None = None,
     deterministic: bool | None = None,
+    trust: bool = False,
 ) -> dict[str, Any]:
     """True returns of a checkpoint's policy; episode ``k`` gets seed ``seed + k``.
 
@@ -72,7 +73,7 @@ def evaluate_run(
     """
     import numpy as np
 
-    run = load(run_dir, checkpoint)
+    run = load(run_dir, checkpoint, trust=trust)
     n = run.config.final_eval_episodes if episodes is None else episodes
     if n < 1:
         raise RlhpError(f"--episodes must be positive, got {n}")

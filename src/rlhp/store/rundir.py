@@ -57,6 +57,11 @@ class RunDir:
         return self.root / "progress.jsonl"
 
     @property
+    def page_url(self) -> Path:
+        """The labelling page's address with its token (the owner's to read only)."""
+        return self.root / "page.url"
+
+    @property
     def tensorboard(self) -> Path:
         return self.root / "tb"
 

@@ -32,6 +32,7 @@ import re
 import resource
 import secrets
 import socket
+import sys
 import threading
 import time
 from pathlib import Path
@@ -41,6 +42,7 @@ from urllib.parse import quote
 import uvicorn
 
 from rlhp.config import TrainConfig
+from rlhp.core.durable import atomic_write_text
 from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import EnvPreset, get_preset
 from rlhp.reward.reliability import labeller_table
@@ -75,6 +77,19 @@ def server_url(host: str, port: int) -> str:
 def page_url(host: str, port: int, token: str) -> str:
     """The labelling page's address, token included."""
     return f"{server_url(host, port)}/?token={quote(token)}"
+
+
+def announce_page(run_dir: str | Path, host: str, port: int, token: str, terminal: bool) -> str:
+    """Write the page's address, token included, to ``RUN_DIR/page.url`` (readable by its owner
+    only) and return the line to print: the whole address on a ``terminal``; elsewhere (a log
+    file, a scheduler's output) the address without the token and where to find it, so that the
+    token stays out of logs that others may read."""
+    path = RunDir(run_dir).page_url
+    url = page_url(host, port, token)
+    atomic_write_text(path, url + "\n", mode=0o600)
+    if terminal:
+        return f"labelling page: {url}"
+    return f"labelling page: {server_url(host, port)}/ (the address with its token is in {path})"
 
 
 class LabelServer:
@@ -170,7 +185,7 @@ class LabelServer:
             target=self._render_ahead_loop, name="rlhp-render-ahead", daemon=True
         )
         self._ahead_thread.start()
-        log.info("labelling page at %s", self.url)
+        log.info("labelling page at %s", server_url(self.host, self.port))  # no token in logs
         return self
 
     def stop(self) -> None:
@@ -451,7 +466,8 @@ def page_instructions(run_dir: Path, env_id: str | None) -> str:
 def serve(run_dir: str | Path, **kwargs: Any) -> None:
     """Serve ``run_dir`` until Ctrl-C, printing the page's address (what ``rlhp label`` does)."""
     server = LabelServer(run_dir, **kwargs)
-    print(f"labelling page: {server.url}", flush=True)
+    terminal = sys.stdout.isatty()
+    print(announce_page(run_dir, server.host, server.port, server.token, terminal), flush=True)
     if server.host not in ("127.0.0.1", "localhost", "::1"):
         print("anyone who can reach this address and has the token can label", flush=True)
     try:
