@@ -38,6 +38,10 @@ from gymnasium.envs.registration import EnvSpec
 
 from rlhp.agents.factory import ALGORITHMS
 from rlhp.core.errors import RlhpError
+from rlhp.envs.melody import ENV_ID as MELODY_ID
+from rlhp.envs.melody import LENGTH as MELODY_LENGTH
+from rlhp.envs.melody import PHRASE as MELODY_PHRASE
+from rlhp.envs.melody import register as register_melody
 from rlhp.envs.pixels import (
     END_PENALTY,
     MINATAR_GAMES,
@@ -601,6 +605,37 @@ def _minatar(game: str) -> EnvPreset:
 
 
 PRESETS.update({p.env_id: p for p in [*map(_atari, _ATARI_MASKS), *map(_minatar, MINATAR_GAMES)]})
+
+
+# The melody (rlhp.envs.melody): a clip is one phrase, two bars (16 eighth notes, 4 s), long
+# enough to hear a phrase; MusicRL's raters judged 10 s clips, the paper's 1-2 s clips are too
+# short to hear one. The true reward is the taste rules' score.
+PRESETS[MELODY_ID] = EnvPreset(
+    env_id=MELODY_ID,
+    horizon=MELODY_LENGTH,
+    segment_steps=MELODY_PHRASE,
+    label_rate_c=5e5,
+    reward_std=1.0,
+    n_envs=8,
+    normalize=False,
+    instructions=(
+        "Listen to both melodies (a plays the left one, d the right one, s both in turn) and "
+        "choose the one you like better."
+    ),
+    algo_kwargs={
+        "ppo": {
+            "n_steps": 256,
+            "batch_size": 256,
+            "n_epochs": 10,
+            "gamma": 0.95,
+            "gae_lambda": 0.95,
+            "learning_rate": 3e-4,
+            "ent_coef": 0.01,
+        }
+    },
+    register=register_melody,
+    run_defaults={"steps": 300_000, "labels": 600, "eval_every": 30_000, "eval_episodes": 20},
+)
 
 
 def _registered_spec(env_id: str) -> EnvSpec:

@@ -59,10 +59,15 @@ def _is_classic_control(env: gym.Env) -> bool:
 
 
 def physics_state(env: gym.Env) -> np.ndarray | None:
-    """The replayable simulator state of an env: MuJoCo's ``qpos ‖ qvel``, or a classic-control
+    """The replayable simulator state of an env: MuJoCo's ``qpos ‖ qvel``, a classic-control
     task's own ``state`` (CartPole's cart and pole, Pendulum's angle and speed, Acrobot's two
-    joints, MountainCar's position and speed, which its renderer draws from); else ``None``."""
+    joints, MountainCar's position and speed, which its renderer draws from), or what an env of
+    one's own gives from ``get_render_state()`` (an array; it restores it in
+    ``set_render_state``); else ``None``."""
     unwrapped: Any = env.unwrapped
+    own = getattr(unwrapped, "get_render_state", None)
+    if callable(own):
+        return np.asarray(own(), dtype=np.float64).reshape(-1)
     data = getattr(unwrapped, "data", None)
     if data is not None and hasattr(data, "qpos"):
         return np.concatenate([data.qpos, data.qvel]).astype(np.float64)
@@ -91,7 +96,9 @@ def aim_at_robot(env: gym.Env) -> None:
 def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
     """Restore a state captured by :func:`physics_state` (used to render clips)."""
     unwrapped: Any = env.unwrapped
-    if hasattr(unwrapped, "model") and hasattr(unwrapped, "set_state"):  # a MujocoEnv
+    if callable(getattr(unwrapped, "set_render_state", None)):
+        unwrapped.set_render_state(np.asarray(state))
+    elif hasattr(unwrapped, "model") and hasattr(unwrapped, "set_state"):  # a MujocoEnv
         nq = unwrapped.model.nq
         unwrapped.set_state(state[:nq], state[nq:])
     elif _is_classic_control(env):

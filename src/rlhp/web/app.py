@@ -403,7 +403,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
 
     @app.get(
         "/clips/{name}",
-        responses={200: {"content": {"image/jpeg": {}, "application/json": {}}}},
+        responses={200: {"content": {"image/jpeg": {}, "audio/wav": {}, "application/json": {}}}},
         response_class=Response,
         summary="A rendered clip (only files the server rendered into RUN_DIR/clips/)",
     )
@@ -411,7 +411,7 @@ def _add_routes(app: FastAPI, server: LabelServer) -> None:
         path = server.renderer.file(name)
         if path is None:
             raise HTTPException(404, "no such clip")
-        kind = "image/jpeg" if name.endswith(".jpg") else "application/json"
+        kind = {".jpg": "image/jpeg", ".wav": "audio/wav"}.get(name[-4:], "application/json")
         # A sprite's name is its segment's id and content digest: what it names never changes.
         headers = {"Cache-Control": "private, max-age=86400, immutable"}
         return Response(path.read_bytes(), media_type=kind, headers=headers)

@@ -13,6 +13,11 @@ Three kinds of clip, chosen by what a segment holds:
 * ``pixels`` — the observations are images (e.g. Atari frames): they are shown as they are.
 * ``plot`` — no replayable state (classic control): an honest plot of the observation over time
   with a moving cursor, labelled as such.
+
+A task judged by ear (its env has ``render_sound(states, actions)``, as the melody has) gets a
+WAV file beside the picture, played at real time with the picture's cursor following the
+sound; its frames come from the env's ``render_span(states, actions, cursor)`` where it has one
+(the melody's piano roll of the clip's notes), else from its ordinary render.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from rlhp.core.segments import Segment
 from rlhp.envs.pixels import frame_rgb
 from rlhp.envs.presets import EnvPreset, get_preset
 from rlhp.envs.rendering import choose_gl_backend
+from rlhp.envs.sound import wav_bytes
 from rlhp.envs.wrappers import set_physics_state
 
 log = logging.getLogger(__name__)
@@ -55,7 +61,7 @@ DEFAULT_CLIP_SECONDS = 1.5
 # Highest priority first: a page waiting for a clip, then render-ahead, then the policy clip.
 # The files a renderer writes: a segment's sprite sheet (named with its content's digest) and its
 # metadata.
-CLIP_FILE_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json)")
+CLIP_FILE_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json|wav)")
 PRIORITY_NOW = 0
 PRIORITY_AHEAD = 1
 PRIORITY_POLICY = 2
@@ -75,6 +81,7 @@ class Clip:
         columns: tiles per row of the sprite (rows follow from ``frames``).
         kind: ``render``, ``pixels`` or ``plot`` (see the module docstring).
         env_step: environment step at which the segment started.
+        sound: file name of the clip's sound (WAV) for a task judged by ear, else ``None``.
     """
 
     name: str
@@ -86,10 +93,12 @@ class Clip:
     columns: int
     kind: str
     env_step: int
+    sound: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)
         data["url"] = f"/clips/{self.name}"
+        data["sound_url"] = f"/clips/{self.sound}" if self.sound else None
         return data
 
 
@@ -283,6 +292,7 @@ class ClipRenderer:
         except (OSError, ValueError):
             return None
         data.pop("url", None)
+        data.pop("sound_url", None)
         stored = data.pop("digest", None)
         if digest is not None and stored != digest:
             return None
@@ -431,22 +441,59 @@ class ClipRenderer:
         )
         return np.asarray(image)
 
+    def sound(self, segment: Segment) -> tuple[list[np.ndarray], bytes, float] | None:
+        """For a task judged by ear: the clip's frames (one a step), its WAV and its frame
+        rate (real time); ``None`` for a task whose clips are pictures only."""
+        if segment.states is None:
+            return None
+        env = self._state_env()
+        unwrapped = getattr(env, "unwrapped", None)
+        render_sound = getattr(unwrapped, "render_sound", None)
+        if not callable(render_sound):
+            return None
+        samples, rate = render_sound(segment.states, segment.actions)
+        span = getattr(unwrapped, "render_span", None)
+        frames = []
+        for t in range(len(segment)):
+            if callable(span):
+                frame = span(segment.states, segment.actions, t)
+            else:
+                set_physics_state(env, segment.states[t])
+                frame = env.render()
+            frames.append(self._sized(np.asarray(frame)))
+        seconds = len(samples) / rate
+        return frames, wav_bytes(np.asarray(samples), int(rate)), len(frames) / seconds
+
     def _render(self, segment: Segment) -> Clip:
-        frames, kind, dt = self.render_frames(segment)
+        heard = self.sound(segment)
+        if heard is not None:
+            frames, wav, fps = heard
+            kind = "sound"
+        else:
+            frames, kind, dt = self.render_frames(segment)
+            fps = clip_fps(len(frames), len(segment), dt)
         sheet, columns = sprite_sheet(frames)
         h, w = frames[0].shape[:2]
         digest = segment_digest(segment)
+        name = self.clip_name(_stored_id(segment), digest)
         clip = Clip(
-            name=self.clip_name(_stored_id(segment), digest),
+            name=name,
             segment_id=_stored_id(segment),
             frames=len(frames),
-            fps=round(clip_fps(len(frames), len(segment), dt), 3),
+            fps=round(fps, 3),
             width=int(w),
             height=int(h),
             columns=columns,
             kind=kind,
             env_step=int(segment.env_step),
+            sound=name.replace(".jpg", ".wav") if heard is not None else None,
         )
+        if heard is not None:
+            assert clip.sound is not None
+            sound_path = self.clips_dir / clip.sound
+            tmp = sound_path.with_suffix(".wav.tmp")
+            tmp.write_bytes(wav)
+            os.replace(tmp, sound_path)
         image_path = self.clips_dir / clip.name
         tmp = image_path.with_suffix(".jpg.tmp")
         sheet.save(tmp, format="JPEG", quality=self.jpeg_quality)

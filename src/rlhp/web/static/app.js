@@ -9,6 +9,8 @@ const KEYS = {
   ArrowUp: "equal", "3": "equal",
   ArrowDown: "incomparable", "0": "incomparable",
 };
+// A task judged by ear: a plays the left clip, d the right one, s both in turn.
+const PLAY_KEYS = { a: "left", d: "right", s: "both" };
 const STATUS_EVERY_MS = 5000;
 const RETRY_EMPTY_MS = 2000;
 
@@ -26,7 +28,8 @@ const state = {
   tieNext: false,     // the next clip placed joins the last tier
   busy: false,
   answered: 0,
-  players: {},        // canvas id -> {image, clip, frame}
+  players: {},        // canvas id -> {image, clip, frame, audio}
+  heard: {},          // canvas id -> times its sound has been played to the end (this query)
   policySegment: null,
 };
 window.rlhp = state;
@@ -78,17 +81,74 @@ async function loadClip(clip) {
   const image = new Image();
   image.src = clip.url; // the cookie carries the token
   await image.decode();
-  return image;
+  let audio = null;
+  if (clip.sound_url) {
+    audio = new Audio();
+    audio.preload = "auto";
+    await new Promise((resolve, reject) => {
+      audio.addEventListener("canplaythrough", resolve, { once: true });
+      audio.addEventListener("error", () => reject(new Error("sound")), { once: true });
+      audio.src = clip.sound_url;
+      audio.load();
+    });
+  }
+  return { image, audio };
 }
 
-function show(canvasId, clip, image) {
+function show(canvasId, clip, loaded) {
   const canvas = $(canvasId);
   canvas.width = clip.width;
   canvas.height = clip.height;
-  state.players[canvasId] = { image, clip, frame: -1 };
+  const { image, audio } = loaded;
+  state.players[canvasId] = { image, clip, frame: -1, audio };
+  if (audio) {
+    audio.addEventListener("ended", () => {
+      state.heard[canvasId] = (state.heard[canvasId] || 0) + 1;
+      const next = state.playAfter;
+      state.playAfter = null;
+      if (next) {
+        play(next);
+      }
+    });
+  }
+}
+
+// Play one clip's sound from its start, silencing the others.
+function play(canvasId) {
+  for (const [id, player] of Object.entries(state.players)) {
+    if (player.audio && id !== canvasId) {
+      player.audio.pause();
+    }
+  }
+  const player = state.players[canvasId];
+  if (!player || !player.audio) {
+    return;
+  }
+  player.audio.currentTime = 0;
+  player.audio.play().catch((err) => say("Cannot play the sound (" + err.message + ").", true));
+}
+
+function onPlayKey(key) {
+  const which = PLAY_KEYS[key];
+  const ids = Object.keys(state.players).filter((id) => state.players[id].audio);
+  if (!which || ids.length === 0) {
+    return false;
+  }
+  if (which === "both") {
+    state.playAfter = ids.includes("right") ? "right" : null;
+    play(ids.includes("left") ? "left" : ids[0]);
+  } else {
+    state.playAfter = null;
+    play(which);
+  }
+  return true;
 }
 
 function stop(canvasId) {
+  const player = state.players[canvasId];
+  if (player && player.audio) {
+    player.audio.pause();
+  }
   delete state.players[canvasId];
   const canvas = $(canvasId);
   canvas.getContext("2d").clearRect(0, 0, canvas.width, canvas.height);
@@ -100,8 +160,11 @@ const clockStart = performance.now();
 function tick(now) {
   const seconds = (now - clockStart) / 1000;
   for (const [canvasId, player] of Object.entries(state.players)) {
-    const { clip, image } = player;
-    const frame = Math.floor(seconds * clip.fps) % clip.frames;
+    const { clip, image, audio } = player;
+    // A clip with sound shows the step being heard (its first while silent); others loop.
+    const frame = audio
+      ? Math.min(clip.frames - 1, audio.paused ? 0 : Math.floor(audio.currentTime * clip.fps))
+      : Math.floor(seconds * clip.fps) % clip.frames;
     if (frame !== player.frame) {
       const canvas = $(canvasId);
       const sx = (frame % clip.columns) * clip.width;
@@ -154,6 +217,8 @@ function layout(n) {
       const fig = figure(id, n === 2 ? id : "press " + (i + 1), 256);
       if (n > 2) {
         fig.addEventListener("click", () => place(i));
+      } else {
+        fig.addEventListener("click", () => play(id)); // a clip with sound plays when clicked
       }
       return fig;
     }));
@@ -196,18 +261,24 @@ async function loadNext() {
   }
   const query = await response.json();
   try {
-    const images = await Promise.all(query.clips.map(loadClip));
+    const loaded = await Promise.all(query.clips.map(loadClip));
     const ids = layout(query.clips.length);
-    ids.forEach((id, i) => show(id, query.clips[i], images[i]));
+    state.heard = {};
+    state.playAfter = null;
+    ids.forEach((id, i) => show(id, query.clips[i], loaded[i]));
   } catch (err) {
     say("Could not load the clips; trying again…", true);
     setTimeout(loadNext, RETRY_EMPTY_MS);
     return;
   }
   state.current = Object.assign({ labeller }, query);
+  const heard = query.clips.some((clip) => clip.sound_url);
   if (isRanking()) {
     say("Press the number of the best clip, then the next best, … (= before a number: tied " +
         "with the last). Enter sends; or click the clips in order.");
+  } else if (heard) {
+    say("Listen: a plays the left melody, d the right one, s both in turn (or click a clip). " +
+        "Which is better? Use the buttons or the arrow keys.");
   } else {
     say("Which clip is better? Use the buttons or the arrow keys.");
   }
@@ -459,6 +530,10 @@ function setupAnswers() {
       return;
     }
     if (isRanking() && onRankingKey(event.key)) {
+      event.preventDefault();
+      return;
+    }
+    if (onPlayKey(event.key)) {
       event.preventDefault();
       return;
     }
