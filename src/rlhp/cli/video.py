@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Play RUN_DIR's policy (its newest checkpoint, or --checkpoint STEP) as its evaluations do "
             "in the env's own renderer and write an MP4 with the true reward and, where the run "
             "learned one, r̂ per step under the frames. Default: one episode, to "
-            "RUN_DIR/videos/policy-step-N.mp4."
+            "RUN_DIR/videos/policy-step-N.mp4. A task judged by ear (the melody) also gets its "
+            "sound, a WAV beside the MP4 (or alone: --out FILE.wav)."
         ),
     )
     add_run_arguments(p)
@@ -71,15 +72,29 @@ def _video_command(args: argparse.Namespace) -> int:
     suffix = ".gif" if gif else ".mp4"
     default = RunDir(args.run_dir).videos / f"policy-{run.checkpoint.name}{suffix}"
     out = Path(args.out) if args.out else default
+    sound_only = out.suffix.lower() == ".wav"  # a task judged by ear: its sound alone
+    if sound_only:
+        env = run.preset.make_env()
+        heard_task = callable(getattr(env.unwrapped, "render_sound", None))
+        env.close()
+        if not heard_task:
+            raise RlhpError(f"{run.preset.env_id} renders no sound; write an .mp4 or a .gif")
     sink: FrameSink = GifSink(out) if gif else Mp4Sink(out)
     seed = fresh_seed(run.config.seed) if args.seed is None else args.seed
     reward_fn = run.reward_model.predict if run.reward_model is not None else None
-    rec = record(run.preset, run, [sink], reward_fn, args.episodes, seconds, seed)
+    rec = record(run.preset, run, [] if sound_only else [sink], reward_fn, args.episodes, seconds,
+                 seed)  # fmt: skip
     frames = sink.frames if isinstance(sink, GifSink) else rec.frames
+    if rec.sound is not None:
+        heard = out if sound_only else out.with_suffix(".wav")
+        rec.write_sound(heard)
+        print(f"wrote {heard}: {len(rec.sound) / rec.sample_rate:.1f} s of sound")
     true = ", ".join(f"{r:.1f}" for r in rec.true_returns)
     learned = ""
     if rec.learned_returns is not None:
         learned = "; r̂ " + ", ".join(f"{r:.1f}" for r in rec.learned_returns)
+    if sound_only:
+        return 0
     print(
         f"wrote {out}: {frames} frames ({rec.seconds:.1f} s of {run.preset.env_id} at "
         f"{rec.fps:g} steps/s, checkpoint {run.checkpoint.name}); true return {true}{learned}"

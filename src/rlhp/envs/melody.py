@@ -1,16 +1,20 @@
 """A task judged by ear: the agent writes a melody one note at a time (``rlhp/Melody-v0``).
 
-Each step the agent picks what the next eighth note is: one of the 25 pitches from C4 to C6
-(chromatic, so that staying in the key is the agent's to learn), a rest, or a hold (the note
-before sounds on). A melody is four bars of 4/4, 32 steps of a quarter second (120 beats a
-minute): 8 s. The observation is the last 8 choices (one-hot) and where the step falls in the
-bar and in the melody. The env's reward is what a listener's taste would say of each new note;
+Each step the agent picks what the next eighth note is: a note of the C major scale from C4 to
+C6 (15 of them), a rest, or a hold (the note before sounds on). It picks a note as a move along
+the scale from the last note played, up to seven steps up or down (from C5 for the first):
+the size of a melody's steps is then in the action itself, as a player thinks of it, and a
+reward model learns "move by steps" from a few hundred judgements; from absolute pitches it
+has to learn each pair of notes apart, which it did not in a thousand. A melody is four bars of 4/4, 32 steps of a quarter second (120 beats a
+minute): 8 s. The observation is the last 8 moves (one-hot), the note sounding now and the
+note before it, and where the step falls in the bar and in the melody. The env's reward is what a listener's taste would say of each new note;
 rlhp never shows it to the agent learning from preferences, it is the benchmarks' "true reward"
 (as the MuJoCo tasks' own rewards are).
 
 The taste is rules of the kind that RL-Tuner (Jaques et al. 2017) used as its reward, for
-melodies: stay in C major; move by steps rather than leaps; after a leap, step back the other
-way; do not hold or repeat one note for long; end each two-bar phrase on the tonic (C), each bar
+melodies (in key by construction: the notes are the scale's): move by steps rather than leaps; after a leap, step back the other
+way; do not hold or repeat one note for long, nor trill between two; use several pitches in a
+bar and do not play the bar before again; end each two-bar phrase on the tonic (C), each bar
 on a note of the tonic chord; bring a bar's opening motif back; do not fall silent.
 :func:`taste` scores any span of notes, and the reward of a step is what its note adds.
 
@@ -30,7 +34,8 @@ import numpy as np
 ENV_ID = "rlhp/Melody-v0"
 
 LOWEST = 60  # MIDI C4
-PITCHES = 25  # C4 ... C6, chromatic
+SCALE = (0, 2, 4, 5, 7, 9, 11)  # C major, semitones above C
+PITCHES = 15  # the scale over two octaves: C4 ... C6
 REST = PITCHES
 HOLD = PITCHES + 1
 CHOICES = PITCHES + 2
@@ -42,15 +47,54 @@ WINDOW = 8  # choices the agent sees
 STEP_SECONDS = 0.25  # an eighth note at 120 beats per minute
 SAMPLE_RATE = 24_000  # samples a second (a standard rate; a step is 6,000 of them)
 
-C_MAJOR = frozenset({0, 2, 4, 5, 7, 9, 11})
 TONIC_CHORD = frozenset({0, 4, 7})
 
-OBS_SIZE = WINDOW * CHOICES + STEPS_PER_BAR + BARS
+# The window's choices, then the pitch sounding now and the note before it (one-hot, the last
+# entry for none), and where the step falls in the bar and in the melody. Every entry is on
+# often under random choices: the reward model standardises its inputs with the statistics of
+# its first (the random policy's) clips, and an entry that is hardly ever on there would be
+# magnified many times when a later policy turns it on.
+OBS_SIZE = WINDOW * CHOICES + 2 * (PITCHES + 1) + STEPS_PER_BAR + BARS
 
 
 def midi_of(choice: int) -> int | None:
     """The MIDI note of a pitch choice (``None`` for a rest or a hold)."""
-    return LOWEST + int(choice) if 0 <= choice < PITCHES else None
+    if not 0 <= choice < PITCHES:
+        return None
+    octave, degree = divmod(int(choice), len(SCALE))
+    return LOWEST + 12 * octave + SCALE[degree]
+
+
+START = 7  # a melody's first move is made from C5, the middle of the range
+MOVES = PITCHES  # actions 0 … 14: a move of -7 … +7 steps of the scale
+
+
+def note_of_move(history: list[int], action: int) -> int:
+    """The choice (a note of the scale, a rest or a hold) that ``action`` makes after the
+    choices ``history``: a move of ``action - 7`` steps along the scale from the last note
+    played (from C5 before the first), kept within the range; rest and hold as they are."""
+    if action >= MOVES:
+        return int(action)
+    last = next((c for c in reversed(history) if c < PITCHES), START)
+    return int(min(PITCHES - 1, max(0, last + action - START)))
+
+
+def notes_of_moves(history: list[int], actions: Any) -> list[int]:
+    """The choices that a sequence of actions makes after ``history``."""
+    made = list(history)
+    for a in actions:
+        made.append(note_of_move(made, int(np.asarray(a).reshape(-1)[0])))
+    return made[len(history) :]
+
+
+def sounding_choice(choices: list[int]) -> int | None:
+    """The pitch choice (0 … :data:`PITCHES` − 1) sounding after the last step, if any."""
+    for c in reversed(choices):
+        if c == REST:
+            return None
+        if c != HOLD:
+            return int(c)
+    return None
 
 
 def frequency(midi: float) -> float:
@@ -81,8 +125,7 @@ def sounding(choices: np.ndarray | list[int], before: int | None = None) -> list
 class Taste:
     """The weights of the rules (what each adds to, or takes from, a note's score)."""
 
-    in_key: float = 0.3
-    out_of_key: float = -1.0
+    note: float = 0.3  # a note played (rather than a hold or a rest)
     step: float = 0.5  # one or two semitones from the note before
     small_leap: float = 0.2  # three or four
     big_leap: float = -0.6  # more than a fifth
@@ -97,6 +140,10 @@ class Taste:
     motif: float = 1.5  # a bar opens with the intervals the bar before opened with
     rest: float = -0.1
     long_rest: float = -0.5  # each rest past two in a row
+    trill: float = -1.0  # the last four notes swing between two pitches (a-b-a-b)
+    varied_bar: float = 0.5  # a bar of four pitches or more
+    dull_bar: float = -1.0  # a bar of fewer than three
+    repeated_bar: float = -1.5  # a bar the same as the bar before, step for step
 
 
 TASTE = Taste()
@@ -120,7 +167,10 @@ def step_score(history: list[int], t: int, taste: Taste = TASTE) -> float:
     elif choice != HOLD:
         pitch = midi_of(choice)
         assert pitch is not None
-        score += taste.in_key if pitch % 12 in C_MAJOR else taste.out_of_key
+        score += taste.note
+        last4 = [p for _, p in onsets[-4:]]
+        if len(last4) == 4 and last4[0] == last4[2] and last4[1] == last4[3] != last4[0]:
+            score += taste.trill
         if len(onsets) >= 2:
             before = onsets[-2][1]
             assert before is not None
@@ -156,6 +206,15 @@ def step_score(history: list[int], t: int, taste: Taste = TASTE) -> float:
         score += taste.phrase_other if now is None else ending.get(now % 12, taste.phrase_other)
     elif t % STEPS_PER_BAR == STEPS_PER_BAR - 1 and now is not None and now % 12 in TONIC_CHORD:
         score += taste.bar_chord
+    if t % STEPS_PER_BAR == STEPS_PER_BAR - 1:
+        bar = history[t - STEPS_PER_BAR + 1 : t + 1]
+        pitches = {n for n in notes[t - STEPS_PER_BAR + 1 : t + 1] if n is not None}
+        if len(pitches) >= 4:
+            score += taste.varied_bar
+        elif len(pitches) < 3:
+            score += taste.dull_bar
+        if t >= 2 * STEPS_PER_BAR - 1 and bar == history[t - 2 * STEPS_PER_BAR + 1 : t - 7]:
+            score += taste.repeated_bar
     if t % STEPS_PER_BAR == 3 and t >= STEPS_PER_BAR:
         this = _opening(history[t - 3 : t + 1])
         last = _opening(history[t - STEPS_PER_BAR - 3 : t - STEPS_PER_BAR + 1])
@@ -165,20 +224,19 @@ def step_score(history: list[int], t: int, taste: Taste = TASTE) -> float:
 
 
 def _opening(choices: list[int]) -> tuple[Any, ...] | None:
-    """A bar's first four steps as a shape (intervals between its notes, holds and rests kept),
-    or ``None`` if it has fewer than two notes."""
-    pitches = [midi_of(c) for c in choices]
-    notes = [p for p in pitches if p is not None]
-    if len(notes) < 2:
+    """A bar's first four steps as a shape: the steps of the scale between its notes (a
+    motif played again from another note, a sequence, has the same shape), holds and rests
+    kept; ``None`` if it has fewer than two notes."""
+    if sum(1 for c in choices if c < PITCHES) < 2:
         return None
     shape: list[Any] = []
     previous = None
-    for c, p in zip(choices, pitches, strict=True):
-        if p is None:
+    for c in choices:
+        if c >= PITCHES:
             shape.append("rest" if c == REST else "hold")
         else:
-            shape.append(0 if previous is None else p - previous)
-            previous = p
+            shape.append(0 if previous is None else c - previous)
+            previous = c
     return tuple(shape)
 
 
@@ -221,29 +279,27 @@ def synthesise(notes: list[int | None], onsets: list[bool]) -> np.ndarray:
 def piano_roll(
     choices: list[int], cursor: int | None = None, size: tuple[int, int] = (256, 128)
 ) -> np.ndarray:
-    """An RGB picture of the choices as a piano roll: time to the right, pitch up, bar lines
-    grey, C rows shaded, the step at ``cursor`` marked."""
+    """An RGB picture of the choices as a piano roll: time to the right, the scale's notes up
+    (a row each, the Cs shaded), bar lines grey, the step at ``cursor`` marked."""
     width, height = size
     image = np.full((height, width, 3), 250, dtype=np.uint8)
     n = max(len(choices), 1)
     cols = np.linspace(0, width, n + 1).round().astype(int)
     rows = np.linspace(height, 0, PITCHES + 1).round().astype(int)
-    for p in range(0, PITCHES, 12):  # the C rows
+    for p in range(0, PITCHES, len(SCALE)):  # the C rows
         image[rows[p + 1] : rows[p], :] = (232, 236, 244)
     for k in range(0, n + 1, STEPS_PER_BAR):
         x = min(cols[k], width - 1)
         image[:, x] = (180, 180, 180)
     if cursor is not None and 0 <= cursor < n:
         image[:, cols[cursor] : cols[cursor + 1]] = (255, 238, 200)
-    notes = sounding(choices)
-    for k, (c, m) in enumerate(zip(choices, notes, strict=True)):
-        if m is None:
+    for k, c in enumerate(choices):
+        p = sounding_choice([int(x) for x in choices[: k + 1]])
+        if p is None:
             continue
-        p = m - LOWEST
         x0, x1 = cols[k] + (1 if c != HOLD else 0), cols[k + 1]
         y0, y1 = rows[p + 1] + 1, rows[p] - 1
-        colour = (40, 90, 200) if (m % 12) in C_MAJOR else (210, 60, 40)
-        image[y0:y1, x0:x1] = colour
+        image[y0:y1, x0:x1] = (40, 90, 200)
     return image
 
 
@@ -266,28 +322,36 @@ class MelodyEnv(gym.Env):
         self.size = (int(width), int(height))
         self.action_space = gym.spaces.Discrete(CHOICES)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (OBS_SIZE,), np.float32)
-        self.choices: list[int] = []
+        self.choices: list[int] = []  # the notes of the scale, rests and holds made so far
+        self.actions: list[int] = []  # the moves that made them
 
     def _obs(self) -> np.ndarray:
         obs = np.zeros(OBS_SIZE, dtype=np.float32)
-        recent = self.choices[-WINDOW:]
+        recent = self.actions[-WINDOW:]
         for k, c in enumerate(recent):  # the oldest of the window first, missing ones at 0
             obs[(WINDOW - len(recent) + k) * CHOICES + c] = 1.0
+        at = WINDOW * CHOICES
+        onsets = [c for c in self.choices if c < PITCHES]
+        before = onsets[-2] if len(onsets) >= 2 else None
+        for choice in (sounding_choice(self.choices), before):
+            obs[at + (PITCHES if choice is None else choice)] = 1.0
+            at += PITCHES + 1
         t = len(self.choices) % LENGTH
-        obs[WINDOW * CHOICES + t % STEPS_PER_BAR] = 1.0
-        obs[WINDOW * CHOICES + STEPS_PER_BAR + t // STEPS_PER_BAR] = 1.0
+        obs[at + t % STEPS_PER_BAR] = 1.0
+        obs[at + STEPS_PER_BAR + t // STEPS_PER_BAR] = 1.0
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        self.choices = []
+        self.choices, self.actions = [], []
         return self._obs(), {}
 
     def step(self, action: Any):
-        choice = int(np.asarray(action).reshape(-1)[0])
-        if not 0 <= choice < CHOICES:
-            raise ValueError(f"a melody step is 0..{CHOICES - 1}, not {choice}")
-        self.choices.append(choice)
+        move = int(np.asarray(action).reshape(-1)[0])
+        if not 0 <= move < CHOICES:
+            raise ValueError(f"a melody step is 0..{CHOICES - 1}, not {move}")
+        self.actions.append(move)
+        self.choices.append(note_of_move(self.choices, move))
         t = len(self.choices) - 1
         reward = step_score(self.choices, t) if t < LENGTH else 0.0
         done = len(self.choices) >= LENGTH
@@ -300,31 +364,67 @@ class MelodyEnv(gym.Env):
     # -- what rlhp replays a clip from -------------------------------------------------------
 
     def get_render_state(self) -> np.ndarray:
-        """The melody so far: :data:`LENGTH` choices, -1 where none is made yet."""
-        state = np.full(LENGTH, -1.0)
-        state[: min(len(self.choices), LENGTH)] = self.choices[:LENGTH]
+        """The melody so far: the :data:`LENGTH` choices (notes of the scale, rests, holds), -1
+        where none is made yet, then the moves that made them."""
+        state = np.full(2 * LENGTH, -1.0)
+        n = min(len(self.choices), LENGTH)
+        state[:n] = self.choices[:n]
+        state[LENGTH : LENGTH + n] = self.actions[:n]
         return state
 
     def set_render_state(self, state: np.ndarray) -> None:
-        made = [int(c) for c in np.asarray(state).reshape(-1) if c >= 0]
-        if any(not 0 <= c < CHOICES for c in made):
+        state = np.asarray(state).reshape(-1)
+        made = [int(c) for c in state[:LENGTH] if c >= 0]
+        moves = [int(c) for c in state[LENGTH:] if c >= 0]
+        if any(not 0 <= c < CHOICES for c in made + moves) or len(moves) != len(made):
             raise ValueError("not a melody state")
-        self.choices = made
+        self.choices, self.actions = made, moves
 
     def render_sound(self, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, int]:
         """The sound of the steps whose states (before each step) and actions are given: mono
         samples in [-1, 1] and the sample rate. A hold at the first step goes on with the note
         that sounded before it."""
-        before = [int(c) for c in np.asarray(states[0]).reshape(-1) if c >= 0]
-        choices = [int(np.asarray(a).reshape(-1)[0]) for a in actions]
+        before = melody_before(states[0])
+        choices = notes_of_moves(before, actions)
         notes = sounding(choices, sounding(before)[-1] if before else None)
         onsets = [c not in (HOLD, REST) for c in choices]
         return synthesise(notes, onsets), SAMPLE_RATE
 
     def render_span(self, states: np.ndarray, actions: np.ndarray, cursor: int) -> np.ndarray:
         """The piano roll of a span of steps with the step ``cursor`` marked (a clip's frame)."""
-        choices = [int(np.asarray(a).reshape(-1)[0]) for a in actions]
+        before = melody_before(states[0])
+        choices = notes_of_moves(before, actions)
+        if choices and choices[0] == HOLD:  # a note held on into the clip: drawn from its start
+            held = sounding_choice(before)
+            choices[0] = REST if held is None else held
         return piano_roll(choices, cursor, self.size)
+
+
+def melody_before(state: np.ndarray) -> list[int]:
+    """The choices made before a step, from the state (:meth:`MelodyEnv.get_render_state`)."""
+    return [int(c) for c in np.asarray(state).reshape(-1)[:LENGTH] if c >= 0]
+
+
+# -- a scripted teacher of taste --------------------------------------------------------------
+
+_JUDGE_RNG = np.random.default_rng(0)
+
+
+def clip_taste(segment: Any) -> float:
+    """The taste score of a clip (a :class:`~rlhp.core.segments.Segment` of this env): the
+    melody before it comes from its first state, its own notes from its actions."""
+    before = melody_before(segment.states[0])
+    return taste(before + notes_of_moves(before, segment.actions), start=len(before))
+
+
+def judge(left: Any, right: Any, beta: float = 1.0) -> float:
+    """A listener of taste as a ``python:`` teacher (``--teacher python:rlhp.envs.melody:judge``):
+    prefers the clip the rules score higher, with B-Pref's stochastic noise (the better clip is
+    chosen with probability ``sigmoid(beta * difference)``, so close calls are often lost).
+    Returns ``1`` for left, ``-1`` for right."""
+    difference = clip_taste(left) - clip_taste(right)
+    p_left = 1.0 / (1.0 + np.exp(-np.clip(beta * difference, -50, 50)))
+    return 1.0 if _JUDGE_RNG.random() < p_left else -1.0
 
 
 def register() -> None:

@@ -25,10 +25,12 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from rlhp.core.durable import atomic_write_bytes
 from rlhp.core.errors import RlhpError
 from rlhp.core.rng import seeded_draws
 from rlhp.envs.rendering import choose_gl_backend
-from rlhp.envs.wrappers import aim_at_robot
+from rlhp.envs.sound import wav_bytes
+from rlhp.envs.wrappers import aim_at_robot, physics_state
 
 if TYPE_CHECKING:
     from PIL import Image
@@ -163,6 +165,15 @@ class Recording:
     fps: float = 0.0
     true_returns: list[float] = field(default_factory=list)
     learned_returns: list[float] | None = None
+    # A task judged by ear: the sound of the steps shown (samples in [-1, 1]) and its rate.
+    sound: np.ndarray | None = None
+    sample_rate: int = 0
+
+    def write_sound(self, path: Path) -> None:
+        """The sound as a WAV file (a task judged by ear only)."""
+        assert self.sound is not None
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, wav_bytes(self.sound, self.sample_rate))
 
     @property
     def seconds(self) -> float:
@@ -297,6 +308,8 @@ def _record(
 ) -> Recording:
     env, obs, first = _render_env(preset, seed)
     out = Recording(fps=env_fps(env), learned_returns=[] if reward_fn is not None else None)
+    render_sound = getattr(env.unwrapped, "render_sound", None)
+    heard: list[tuple[np.ndarray, list[np.ndarray]]] = []  # per episode: first state, actions
     max_frames = math.inf if seconds is None else max(1, round(seconds * out.fps))
     max_episodes = math.inf if episodes is None else episodes
     try:
@@ -310,8 +323,13 @@ def _record(
             out.true_returns.append(0.0)
             if out.learned_returns is not None:
                 out.learned_returns.append(0.0)
+            if callable(render_sound):
+                state = physics_state(env)
+                heard.append((np.zeros(0) if state is None else state, []))
             for t in range(preset.horizon):
                 action = np.asarray(policy(np.asarray(obs)[None]))[0]
+                if heard:
+                    heard[-1][1].append(action)
                 # r̂ of the step, from the observation before it, as the run's wrapper gives it.
                 r_hat = None
                 if reward_fn is not None:
@@ -336,6 +354,10 @@ def _record(
                 if out.frames >= max_frames or terminated or truncated:
                     break
             episode += 1
+        if callable(render_sound) and heard:
+            parts = [render_sound(state[None], np.asarray(actions)) for state, actions in heard]
+            out.sound = np.concatenate([samples for samples, _ in parts])
+            out.sample_rate = int(parts[0][1])
     except BaseException:
         for sink in sinks:
             abort = getattr(sink, "abort", None)
@@ -383,6 +405,8 @@ def training_clip(
     TensorBoard (a small GIF under ``policy/video``)."""
     gif = GifSink(None, width=TB_GIF_WIDTH, max_fps=TB_GIF_MAX_FPS)
     recording = record(preset, policy, [Mp4Sink(path), gif], reward_fn, None, CLIP_SECONDS, seed)
+    if recording.sound is not None:  # a task judged by ear: its sound beside the picture
+        recording.write_sound(path.with_suffix(".wav"))
     if gif.data:
         log_gif_to_tensorboard(logger, "policy/video", gif.data, gif.size, step)
     return recording

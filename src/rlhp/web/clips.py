@@ -465,7 +465,11 @@ class ClipRenderer:
         return frames, wav_bytes(np.asarray(samples), int(rate)), len(frames) / seconds
 
     def _render(self, segment: Segment) -> Clip:
-        heard = self.sound(segment)
+        try:
+            heard = self.sound(segment)
+        except Exception:  # the env's own sound or picture code: the clip is still shown
+            log.exception("cannot render the sound of segment %s; showing pictures", segment.id)
+            heard = None
         if heard is not None:
             frames, wav, fps = heard
             kind = "sound"
