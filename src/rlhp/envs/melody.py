@@ -294,11 +294,11 @@ def piano_roll(
     if cursor is not None and 0 <= cursor < n:
         image[:, cols[cursor] : cols[cursor + 1]] = (255, 238, 200)
     for k, c in enumerate(choices):
-        p = sounding_choice([int(x) for x in choices[: k + 1]])
-        if p is None:
+        now = sounding_choice([int(x) for x in choices[: k + 1]])
+        if now is None:
             continue
         x0, x1 = cols[k] + (1 if c != HOLD else 0), cols[k + 1]
-        y0, y1 = rows[p + 1] + 1, rows[p] - 1
+        y0, y1 = rows[now + 1] + 1, rows[now] - 1
         image[y0:y1, x0:x1] = (40, 90, 200)
     return image
 
