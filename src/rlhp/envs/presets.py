@@ -28,7 +28,6 @@ with ``spawn``, so they run none of the caller's registrations):
 from __future__ import annotations
 
 import functools
-import os
 import pickle
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -631,7 +630,7 @@ PRESETS[MELODY_ID] = EnvPreset(
             "gamma": 0.95,
             "gae_lambda": 0.95,
             "learning_rate": 3e-4,
-            "ent_coef": float(os.environ.get("MEL_ENT", "0.01")),
+            "ent_coef": 0.01,
         }
     },
     register=register_melody,
