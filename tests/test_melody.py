@@ -202,14 +202,14 @@ def test_rlhp_train_on_the_melody_then_rlhp_video_writes_the_policys_notes(tmp_p
     from rlhp.cli import main
 
     run_dir = tmp_path / "run"
-    assert main(["train", "--env", m.ENV_ID, "--steps", "8000", "--labels", "120",
+    assert main(["train", "--env", m.ENV_ID, "--steps", "8000", "--labels", "200",
                  "--video-every", "8000", "--run-dir", str(run_dir), "--no-progress"]) == 0  # fmt: skip
     # --video-every: the piano roll and, beside it, the sound of the policy's melody.
     (clip,) = (run_dir / "videos").glob("step-*.wav")
     samples, rate = read_wav(clip.read_bytes())
     assert clip.with_suffix(".mp4").exists() and len(samples) / rate >= m.LENGTH * m.STEP_SECONDS
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["teacher"] == "oracle" and summary["labels_used"] == 120
+    assert summary["teacher"] == "oracle" and summary["labels_used"] == 200
     assert summary["reward_val_accuracy"] > 0.6  # held-out answers; chance is 0.5
     capsys.readouterr()
     assert main(["video", str(run_dir), "--out", str(tmp_path / "tune.wav")]) == 0

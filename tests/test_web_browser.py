@@ -266,3 +266,53 @@ def test_page_plays_both_melodies_on_keys_and_stores_the_answer(tmp_path: Path) 
     finally:
         store.close()
         server.stop()
+
+
+@pytest.mark.slow
+def test_a_melody_run_with_a_person_serves_sound_they_hear_and_answer(tmp_path: Path) -> None:
+    """`rlhp train --env rlhp/Melody-v0 --teacher human`: the run's own page, in a browser;
+    both melodies play on s, and the answer given by key is in the run's store."""
+    import subprocess
+    import sys
+
+    playwright = pytest.importorskip("playwright.sync_api")
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "train", "--env", "rlhp/Melody-v0", "--teacher",
+         "human", "--steps", "2000", "--labels", "8", "--run-dir", str(run_dir),
+         "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        for line in proc.stdout:
+            if line.startswith("labelling page: "):
+                break
+        url = (run_dir / "page.url").read_text().strip()
+        with playwright.sync_playwright() as p:
+            browser, page, errors = open_page(p, url)
+            try:
+                page.wait_for_function(
+                    "() => !document.getElementById('answer-left').disabled", timeout=120_000
+                )
+                kinds = page.evaluate("() => window.rlhp.current.clips.map((c) => c.kind)")
+                assert kinds == ["sound", "sound"]
+                page.keyboard.press("s")
+                page.wait_for_function(
+                    "() => window.rlhp.heard.left === 1 && window.rlhp.heard.right === 1",
+                    timeout=30_000,
+                )
+                shown = page.evaluate("() => window.rlhp.current.query_id")
+                page.keyboard.press("ArrowLeft")
+                store = Store(run_dir, create=False)
+                try:
+                    wait_for_labels(store, 1)
+                    (label,) = store.labels()
+                finally:
+                    store.close()
+                assert label.query_id == shown and label.judgement.answer == "left"
+                assert not errors
+            finally:
+                browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
