@@ -659,3 +659,20 @@ def test_where_the_lock_cannot_be_asked_the_writer_is_judged_by_its_start_time(
     assert since(-5.0) == (me.pid, True)  # announced just after it started, as usual
     assert since(13.0) == (me.pid, True)  # the clock stepped forward since
     assert since(3600.0) == (me.pid, False)  # started an hour after the lock: a reused pid
+
+
+@pytest.mark.slow
+def test_evaluate_as_final_reproduces_a_mujoco_runs_evaluation_exactly(tmp_path, capsys):
+    """HalfCheetah's 1,000 steps amplify any difference in the policy's arithmetic: rlhp
+    evaluate must compute as the run did (its torch threads), or --as-final is off."""
+    cfg = TrainConfig(env_id="HalfCheetah-v5", reward="true", steps=1024, eval_every=100_000,
+                      final_eval_episodes=10, progress=False, tensorboard=False,
+                      run_dir=str(tmp_path / "run"))  # fmt: skip
+    summary = train(cfg)
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    done = subprocess.run(  # a process of its own, as a user's rlhp evaluate is
+        [sys.executable, "-m", "rlhp.cli", "evaluate", str(tmp_path / "run"), "--as-final",
+         "--json"], capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout)["true_return"] == summary["true_return"]

@@ -13,7 +13,7 @@ import dataclasses
 from typing import Any
 
 from rlhp.config import TrainConfig
-from rlhp.core.options import Option, flag_of, option_of, parse_value
+from rlhp.core.options import Option, environment, flag_of, option_of, parse_value
 from rlhp.reward.config import RewardFitConfig
 
 # Where the options of RewardFitConfig land in the parsed namespace (apart from TrainConfig's).
@@ -124,3 +124,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         metavar="STEP",
         help="env step of the checkpoint (default: the newest)",
     )
+
+
+def compute_as_a_run() -> None:
+    """Torch's threads as a run's policy process sets them (``RLHP_TORCH_THREADS``): a policy's
+    arithmetic then comes out the same, bit for bit, so that an episode played again is the
+    episode the run played (a MuJoCo episode of 1,000 steps parts from it at the first bit)."""
+    import torch
+
+    torch.set_num_threads(int(environment("RLHP_TORCH_THREADS")))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlhp.cli.args import add_trust_argument
+from rlhp.cli.args import add_trust_argument, compute_as_a_run
 from rlhp.core.durable import refuse_existing
 from rlhp.core.errors import RlhpError
 from rlhp.readers.demos import record_demos
@@ -17,6 +17,7 @@ def _demos_command(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise RlhpError(f"--episodes must be positive, got {args.episodes}")
     out = refuse_existing(args.out or Path(args.run_dir) / f"demos-{args.episodes}.npz")
+    compute_as_a_run()
     demos = record_demos(
         args.run_dir, args.episodes, args.seed, args.trust
     )  # after the check: not wasted

@@ -7,7 +7,12 @@ import json
 import sys
 import time
 
-from rlhp.cli.args import add_eval_policy_argument, add_run_arguments, eval_deterministic
+from rlhp.cli.args import (
+    add_eval_policy_argument,
+    add_run_arguments,
+    compute_as_a_run,
+    eval_deterministic,
+)
 from rlhp.core.errors import RlhpError
 from rlhp.readers.inspection import (
     WATCH_SECONDS,
@@ -78,6 +83,7 @@ def _evaluate_command(args: argparse.Namespace) -> int:
             raise RlhpError("--as-final evaluates the final checkpoint; leave out --checkpoint")
         seed, episodes = final_evaluation(args.run_dir)
     deterministic = eval_deterministic(args)
+    compute_as_a_run()
     result = evaluate_run(
         args.run_dir, args.checkpoint, episodes, seed, deterministic, trust=args.trust
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rlhp.cli.args import add_run_arguments
+from rlhp.cli.args import add_run_arguments, compute_as_a_run
 from rlhp.core.errors import RlhpError
 from rlhp.core.rng import fresh_seed
 from rlhp.loop.videos import (
@@ -68,6 +68,7 @@ def _video_command(args: argparse.Namespace) -> int:
         seconds = GIF_SECONDS
     find_checkpoint(open_run(args.run_dir)[0].root, args.checkpoint)  # bad input first
     prepare_rendering()
+    compute_as_a_run()
     run = load(args.run_dir, args.checkpoint, trust=args.trust)
     suffix = ".gif" if gif else ".mp4"
     default = RunDir(args.run_dir).videos / f"policy-{run.checkpoint.name}{suffix}"

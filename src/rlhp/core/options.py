@@ -156,7 +156,11 @@ def at_least(option: str, value: int | None, least: int) -> None:
 # The environment variables that change what rlhp does, each named here only (docs/options.md
 # lists them): name → (default, what it does).
 ENVIRONMENT: dict[str, tuple[str, str]] = {
-    "RLHP_TORCH_THREADS": ("1", "torch threads of the policy's process"),
+    "RLHP_TORCH_THREADS": (
+        "1",
+        "torch threads of the policy's process, and of rlhp evaluate, video and demos (so that "
+        "they play a run's episodes as it did, to the bit)",
+    ),
     "RLHP_PIN_CPUS": (
         "1",
         "0 lets the worker processes use every CPU (by default they are kept off one CPU, "
