@@ -220,58 +220,11 @@ def test_page_ranks_four_clips_by_keyboard(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_page_plays_both_melodies_on_keys_and_stores_the_answer(tmp_path: Path) -> None:
-    """A task judged by ear: s plays the left melody then the right one, each to its end, the
-    piano roll's cursor following the sound; the answer is stored as for any task."""
-    playwright = pytest.importorskip("playwright.sync_api")
-    from rlhp.envs.melody import ENV_ID
-    from test_web_api import TOKEN, make_run
-
-    make_run(tmp_path, n_segments=2, n_queries=2, steps=16, env_id=ENV_ID)
-    server = LabelServer(tmp_path, token=TOKEN).start()
-    store = Store(tmp_path, create=False)
-    try:
-        with playwright.sync_playwright() as p:
-            browser, page, errors = open_page(p, server.url)
-            try:
-                page.wait_for_function(
-                    "() => !document.getElementById('answer-left').disabled", timeout=60_000
-                )
-                assert page.inner_text("#message").startswith("Listen: a plays the left")
-                kinds = page.evaluate("() => window.rlhp.current.clips.map((c) => c.kind)")
-                assert kinds == ["sound", "sound"]
-                assert frames(page) == [0, 0]  # silent: the roll waits at its first step
-                page.keyboard.press("s")
-                # The left one plays (its cursor moves), then the right one.
-                page.wait_for_function(
-                    "() => Number(document.getElementById('left').dataset.frame) >= 4",
-                    timeout=30_000,
-                )
-                assert page.evaluate("() => window.rlhp.players.right.audio.paused")
-                page.wait_for_function(
-                    "() => window.rlhp.heard.left === 1 && window.rlhp.heard.right === 1",
-                    timeout=30_000,
-                )
-                page.keyboard.press("d")  # the right one alone, again
-                page.wait_for_function("() => window.rlhp.heard.right === 2", timeout=30_000)
-                assert page.evaluate("() => window.rlhp.heard.left") == 1
-                shown = page.evaluate("() => window.rlhp.current.query_id")
-                page.keyboard.press("ArrowRight")
-                wait_for_labels(store, 1)
-                assert not errors
-            finally:
-                browser.close()
-        (label,) = store.labels()
-        assert label.query_id == shown and label.judgement.answer == "right"
-    finally:
-        store.close()
-        server.stop()
-
-
-@pytest.mark.slow
 def test_a_melody_run_with_a_person_serves_sound_they_hear_and_answer(tmp_path: Path) -> None:
-    """`rlhp train --env rlhp/Melody-v0 --teacher human`: the run's own page, in a browser;
-    both melodies play on s, and the answer given by key is in the run's store."""
+    """`rlhp train --env rlhp/Melody-v0 --teacher human`: the run's own page, in a browser.
+    s plays the left melody then the right one, each to its end, the piano roll's cursor
+    following the sound; d plays the right one again; the answer given by key is in the run's
+    store."""
     import subprocess
     import sys
 
@@ -296,11 +249,21 @@ def test_a_melody_run_with_a_person_serves_sound_they_hear_and_answer(tmp_path: 
                 )
                 kinds = page.evaluate("() => window.rlhp.current.clips.map((c) => c.kind)")
                 assert kinds == ["sound", "sound"]
+                assert page.inner_text("#message").startswith("Listen: a plays the left")
+                assert frames(page) == [0, 0]  # silent: the roll waits at its first step
                 page.keyboard.press("s")
+                page.wait_for_function(  # the left one plays, its cursor moving
+                    "() => Number(document.getElementById('left').dataset.frame) >= 4",
+                    timeout=30_000,
+                )
+                assert page.evaluate("() => window.rlhp.players.right.audio.paused")
                 page.wait_for_function(
                     "() => window.rlhp.heard.left === 1 && window.rlhp.heard.right === 1",
                     timeout=30_000,
                 )
+                page.keyboard.press("d")  # the right one alone, again
+                page.wait_for_function("() => window.rlhp.heard.right === 2", timeout=30_000)
+                assert page.evaluate("() => window.rlhp.heard.left") == 1
                 shown = page.evaluate("() => window.rlhp.current.query_id")
                 page.keyboard.press("ArrowLeft")
                 store = Store(run_dir, create=False)
