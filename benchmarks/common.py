@@ -6,6 +6,7 @@ import contextlib
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -173,3 +174,18 @@ def learned_reward_venv(preset: Any, run_dir: Path, reward_path: Path) -> Any:
         return Monitor(LearnedReward(preset.make_env(), run_dir, reward_path))
 
     return DummyVecEnv([make] * preset.n_envs)
+
+
+def serve_label(run_dir: Path, token: str) -> tuple[subprocess.Popen, int]:
+    """``rlhp label RUN_DIR`` on a free port with ``token`` (given in RLHP_TOKEN, as a user
+    would); the process and the port it printed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
+        stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": token},
+    )  # fmt: skip
+    line = proc.stdout.readline() if proc.stdout else ""
+    found = re.search(r"http://[^/]+:(\d+)/", line)
+    if found is None:
+        proc.kill()
+        raise SystemExit(f"rlhp label did not print its address: {line!r}")
+    return proc, int(found.group(1))

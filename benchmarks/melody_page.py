@@ -14,9 +14,6 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
-import os
-import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -24,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import machine, write_result
+from common import machine, serve_label, write_result
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 from rlhp.envs.melody import ENV_ID, PHRASE  # noqa: E402
@@ -73,13 +70,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="rlhp-melody-page-") as tmp:
         run_dir = Path(tmp) / "run"
         prepare(run_dir, args.pairs)
-        server = subprocess.Popen(
-            [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
-            stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": TOKEN},
-        )  # fmt: skip
+        server, port = serve_label(run_dir, TOKEN)
         try:
-            line = server.stdout.readline() if server.stdout else ""
-            port = int(re.search(r"http://[^/]+:(\d+)/", line).group(1))
             conn = http.client.HTTPConnection("127.0.0.1", port, timeout=600)
             pair_seconds, sizes, files = [], {"wav": [], "jpg": []}, []
             for _ in range(args.pairs):

@@ -17,11 +17,8 @@ import argparse
 import contextlib
 import http.client
 import json
-import os
-import re
 import socket
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -29,19 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from common import machine, write_result
+from common import machine, serve_label, write_result
 from rlhp.store import Store
 
 TOKEN = "slow-clients-benchmark-token"
 
 
 def _serve(run_dir: Path) -> tuple[subprocess.Popen, int]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
-        stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": TOKEN},
-    )  # fmt: skip
-    line = proc.stdout.readline() if proc.stdout else ""
-    return proc, int(re.search(r"http://[^/]+:(\d+)/", line).group(1))
+    return serve_label(run_dir, TOKEN)
 
 
 def main() -> None:

@@ -24,9 +24,6 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
-import os
-import re
-import subprocess
 import sys
 import tempfile
 import threading
@@ -37,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import machine
+from common import machine, serve_label
 from rlhp.core.segments import Segment
 from rlhp.envs.presets import get_preset
 from rlhp.store import Store
@@ -239,13 +236,8 @@ def main() -> int:
         ids = prepare(run_dir, args.env, args.segments, args.pending, args.steps)
         print(f"prepared {args.pending} pairs over {args.segments} rendered clips "
               f"in {time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
-        server = subprocess.Popen(
-            [sys.executable, "-m", "rlhp.cli", "label", str(run_dir), "--port", "0"],
-            stdout=subprocess.PIPE, text=True, env={**os.environ, "RLHP_TOKEN": TOKEN},
-        )  # fmt: skip
+        server, port = serve_label(run_dir, TOKEN)
         try:
-            line = server.stdout.readline() if server.stdout else ""
-            port = int(re.search(r"http://[^/]+:(\d+)/", line).group(1))
             names = [f"l{k:02d}" for k in range(args.labellers)]
             groups = [names[i :: args.client_processes] for i in range(args.client_processes)]
             start = time.perf_counter()

@@ -140,12 +140,8 @@ def save_normalizer(normalizer: VecNormalize, folder: Path) -> None:
         "fixed_obs": isinstance(normalizer.obs_rms, FixedStats),
     }
     arrays: dict[str, Any] = {"returns": np.asarray(normalizer.returns)}
-    _put_stats(arrays, "ret", normalizer.ret_rms)
-    if isinstance(normalizer.obs_rms, dict):
-        for key, stats in normalizer.obs_rms.items():
-            _put_stats(arrays, f"obs.{key}", stats)
-    else:
-        _put_stats(arrays, "obs", normalizer.obs_rms)
+    for prefix, stats in _named_stats(normalizer):
+        _put_stats(arrays, prefix, stats)
     atomic_write_text(folder / NORMALIZER, json.dumps(settings, indent=1))
     with open(folder / NORMALIZER_STATS, "wb") as fh:
         np.savez(fh, **arrays)
@@ -181,19 +177,25 @@ def load_normalizer(folder: Path, venv: VecEnv) -> VecNormalize:
         norm_obs_keys=keys,
     )
     arrays = _npz(folder / NORMALIZER_STATS)
-    _take_stats(arrays, "ret", normalizer.ret_rms)
-    if isinstance(normalizer.obs_rms, dict):
-        for key, stats in normalizer.obs_rms.items():
-            _take_stats(arrays, f"obs.{key}", stats)
-    else:
-        _take_stats(arrays, "obs", normalizer.obs_rms)
-        if settings["fixed_obs"]:
-            normalizer.obs_rms = FixedStats.of(normalizer.obs_rms)
+    for prefix, stats in _named_stats(normalizer):
+        _take_stats(arrays, prefix, stats)
+    if settings["fixed_obs"] and not isinstance(normalizer.obs_rms, dict):
+        normalizer.obs_rms = FixedStats.of(normalizer.obs_rms)
     returns = arrays.get("returns")
     if returns is None or returns.shape != normalizer.returns.shape:
         raise UnfitFile(f"{NORMALIZER_STATS}: returns do not fit {venv.num_envs} envs")
     normalizer.returns = returns.astype(normalizer.returns.dtype)
     return normalizer
+
+
+def _named_stats(normalizer: VecNormalize) -> list[tuple[str, RunningMeanStd]]:
+    """The normaliser's running statistics by the names they are saved under."""
+    named = [("ret", normalizer.ret_rms)]
+    if isinstance(normalizer.obs_rms, dict):
+        named += [(f"obs.{key}", stats) for key, stats in normalizer.obs_rms.items()]
+    else:
+        named.append(("obs", normalizer.obs_rms))
+    return named
 
 
 def _put_stats(arrays: dict[str, np.ndarray], prefix: str, stats: RunningMeanStd) -> None:
@@ -228,16 +230,23 @@ def _take_stats(arrays: dict[str, np.ndarray], prefix: str, stats: RunningMeanSt
 
 def save_replay(buffer: ReplayBuffer, folder: Path) -> None:
     """Write an off-policy agent's replay buffer: its arrays (``.npz``) and its place in them."""
+    arrays = _buffer_arrays(buffer)
+    place = {"pos": int(buffer.pos), "full": bool(buffer.full), "class": type(buffer).__name__}
+    atomic_write_text(folder / REPLAY, json.dumps(place, indent=1))
+    with open(folder / REPLAY_ARRAYS, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _buffer_arrays(buffer: ReplayBuffer) -> dict[str, Any]:
+    """A buffer's arrays by the names they are saved under (``observations``, or
+    ``observations.KEY`` for a dict of them)."""
     arrays: dict[str, Any] = {}
     for name, value in vars(buffer).items():
         if isinstance(value, np.ndarray):
             arrays[name] = value
         elif isinstance(value, dict) and all(isinstance(v, np.ndarray) for v in value.values()):
             arrays.update({f"{name}.{key}": array for key, array in value.items()})
-    place = {"pos": int(buffer.pos), "full": bool(buffer.full), "class": type(buffer).__name__}
-    atomic_write_text(folder / REPLAY, json.dumps(place, indent=1))
-    with open(folder / REPLAY_ARRAYS, "wb") as fh:
-        np.savez(fh, **arrays)
+    return arrays
 
 
 def load_replay(buffer: ReplayBuffer, folder: Path) -> None:
@@ -254,12 +263,7 @@ def load_replay(buffer: ReplayBuffer, folder: Path) -> None:
     if not (isinstance(pos, int) and 0 <= pos < buffer.buffer_size and isinstance(full, bool)):
         raise UnfitFile(f"{REPLAY}: pos must be in [0, {buffer.buffer_size}), full true or false")
     arrays = _npz(folder / REPLAY_ARRAYS)
-    own: dict[str, np.ndarray] = {}
-    for name, value in vars(buffer).items():
-        if isinstance(value, np.ndarray):
-            own[name] = value
-        elif isinstance(value, dict) and all(isinstance(v, np.ndarray) for v in value.values()):
-            own.update({f"{name}.{key}": array for key, array in value.items()})
+    own = _buffer_arrays(buffer)
     if set(arrays) != set(own):
         raise UnfitFile(f"{REPLAY_ARRAYS} holds {sorted(arrays)}, the buffer has {sorted(own)}")
     for name, array in arrays.items():
