@@ -96,17 +96,29 @@ def make_agent(
     tensorboard_log: str | None = None,
     device: str = "cpu",
 ) -> BaseAlgorithm:
-    """A fresh agent on ``venv`` with the preset's policy and hyperparameters."""
+    """A fresh agent on ``venv`` with the preset's policy and hyperparameters (SB3's
+    ``MultiInputPolicy`` where the observations are a ``Dict``)."""
+    from gymnasium import spaces
+
     check_action_space(algo, venv.action_space, preset.env_id)
     cls = algo_class(algo)
+    # Composite observations (a Dict of parts): SB3's policy for them, one extractor a part.
+    dict_obs = isinstance(venv.observation_space, spaces.Dict)
+    kwargs = hyperparameters(algo, preset)
+    if dict_obs:
+        from rlhp.agents.policies import PartsExtractor, needs_parts_extractor
+
+        if needs_parts_extractor(venv.observation_space):
+            policy_kwargs = kwargs.setdefault("policy_kwargs", {})
+            policy_kwargs.setdefault("features_extractor_class", PartsExtractor)
     return cls(
-        preset.policy,
+        "MultiInputPolicy" if dict_obs else preset.policy,
         venv,
         seed=seed,
         device=device,
         verbose=0,
         tensorboard_log=tensorboard_log,
-        **hyperparameters(algo, preset),
+        **kwargs,
     )
 
 

@@ -42,6 +42,7 @@ from rlhp.envs.melody import ENV_ID as MELODY_ID
 from rlhp.envs.melody import LENGTH as MELODY_LENGTH
 from rlhp.envs.melody import PHRASE as MELODY_PHRASE
 from rlhp.envs.melody import register as register_melody
+from rlhp.envs.observations import composite_obs
 from rlhp.envs.pixels import (
     END_PENALTY,
     MINATAR_GAMES,
@@ -49,6 +50,17 @@ from rlhp.envs.pixels import (
     minatar_wrappers,
     register_atari,
     register_minatar,
+)
+from rlhp.envs.suites import (
+    METAWORLD_TASKS,
+    dmc_wrappers,
+    fetch_wrappers,
+    metaworld_wrappers,
+    minigrid_wrappers,
+    register_dmc,
+    register_metaworld,
+    register_minigrid,
+    register_robotics,
 )
 from rlhp.envs.wrappers import (
     FixedHorizon,
@@ -131,7 +143,9 @@ class EnvPreset:
         else:
             env = self.wrap(gym.make(self.env_id, render_mode=render_mode, **self.env_kwargs))
         env = FixedHorizon(env, self.horizon)
-        return TrueReward(env, self.action_penalty)
+        # Dict and Tuple observations as the flat Dict of their numeric parts
+        # (rlhp.envs.observations): what SB3's MultiInputPolicy and r̂ both read.
+        return composite_obs(TrueReward(env, self.action_penalty))
 
     def with_overrides(self, **changes: Any) -> EnvPreset:
         return replace(self, **changes)
@@ -636,6 +650,130 @@ PRESETS[MELODY_ID] = EnvPreset(
     register=register_melody,
     run_defaults={"steps": 300_000, "labels": 600, "eval_every": 30_000, "eval_episodes": 20},
 )
+
+
+# The suites of rlhp.envs.suites, each an optional extra. Their observations are Dicts (but
+# Meta-World's), read by SB3's MultiInputPolicy and r̂'s per-part encoders; the paper's fixed
+# horizon is each env's own episode length, with its end made absorbing where the env ends early.
+_MINIGRID_PPO = {  # rl-baselines3-zoo's ppo.yml, minigrid-defaults (solves DoorKey-5x5 in 1e5)
+    "n_steps": 128,
+    "batch_size": 64,
+    "gae_lambda": 0.95,
+    "gamma": 0.99,
+    "n_epochs": 10,
+    "ent_coef": 0.0,
+    "learning_rate": 2.5e-4,
+    "clip_range": 0.2,
+}
+# PEBBLE's SAC (Lee et al. 2021, Table 4 for Meta-World and DMC): 3×256 networks, batch 512
+# (256 here for 2 CPU cores), lr 3e-4 (1e-4 for the actor there), initial temperature 0.1.
+_PEBBLE_SAC = {
+    "learning_rate": 3e-4,
+    "batch_size": 256,
+    "gamma": 0.99,
+    "tau": 0.005,
+    "ent_coef": "auto_0.1",
+    "learning_starts": 1000,
+    "policy_kwargs": {"net_arch": [256, 256, 256]},
+}
+
+
+def _minigrid(env_id: str, horizon: int, instructions: str, **run: Any) -> EnvPreset:
+    return EnvPreset(
+        env_id=env_id,
+        horizon=horizon,
+        segment_steps=25,  # paper A.2: 25-step clips where no simulated time is defined
+        label_rate_c=5e5,
+        n_envs=8,
+        algo_normalize={"ppo": True, "a2c": True, "trpo": True, "sac": False},
+        instructions=instructions,
+        algo_kwargs={"ppo": dict(_MINIGRID_PPO)},
+        register=register_minigrid,
+        wrap=minigrid_wrappers,
+        run_defaults=run,
+    )
+
+
+def _fetch(env_id: str, instructions: str) -> EnvPreset:
+    return EnvPreset(
+        env_id=env_id,
+        horizon=50,  # the Fetch tasks' own episode (2 s of simulated time)
+        segment_steps=25,
+        label_rate_c=5e5,
+        n_envs=8,
+        algo_n_envs={"sac": 1},
+        algo_normalize={"ppo": True, "a2c": True, "trpo": True, "sac": False},
+        instructions=instructions,
+        algo_kwargs={
+            "ppo": {
+                "n_steps": 256,
+                "batch_size": 256,
+                "n_epochs": 10,
+                "gamma": 0.95,
+                "learning_rate": 3e-4,
+                "ent_coef": 0.0,
+            },
+            "sac": {**_PEBBLE_SAC, "gamma": 0.95},
+        },  # fmt: skip
+        register=register_robotics,
+        wrap=fetch_wrappers,
+        run_defaults={"steps": 300_000, "labels": 500, "eval_every": 30_000},
+    )
+
+
+def _metaworld(task: str) -> EnvPreset:
+    return EnvPreset(
+        env_id=f"rlhp/MetaWorld-{task}",
+        horizon=500,  # Meta-World's own episode
+        segment_steps=50,  # PEBBLE's segments on Meta-World
+        label_rate_c=5e5,
+        n_envs=1,
+        normalize=False,
+        instructions=f"Select the clip in which the robot arm gets closer to completing the task ({task.removesuffix('-v3').replace('-', ' ')}).",
+        algo_kwargs={"sac": dict(_PEBBLE_SAC)},
+        register=register_metaworld,
+        wrap=metaworld_wrappers,
+        run_defaults={"algo": "sac", "steps": 200_000, "labels": 2_000, "eval_every": 20_000},
+    )
+
+
+def _dmc(env_id: str, instructions: str) -> EnvPreset:
+    return EnvPreset(
+        env_id=env_id,
+        horizon=1000,  # DeepMind Control's own episode
+        segment_steps=50,  # PEBBLE's segments on DMC
+        n_envs=1,
+        algo_normalize={"ppo": True, "a2c": True, "trpo": True, "sac": False},
+        instructions=instructions,
+        algo_kwargs={"sac": dict(_PEBBLE_SAC)},
+        register=register_dmc,
+        wrap=dmc_wrappers,
+        run_defaults={"algo": "sac", "steps": 500_000, "labels": 1_000, "eval_every": 50_000},
+    )
+
+
+_DOORKEY = ("Select the clip in which the agent (the red triangle) gets further with its task: "
+            "picking up the key, opening the door with it, reaching the green square.")  # fmt: skip
+PRESETS.update(
+    {
+        p.env_id: p
+        for p in [
+            _minigrid("MiniGrid-DoorKey-5x5-v0", 250, _DOORKEY,
+                      steps=200_000, labels=400, eval_every=20_000),
+            _minigrid("MiniGrid-Empty-5x5-v0", 100,
+                      "Select the clip in which the agent (the red triangle) gets to the green "
+                      "square sooner.", steps=50_000, labels=100, eval_every=10_000),
+            _fetch("FetchReachDense-v4", "Select the clip in which the gripper gets closer to "
+                   "the red target ball."),
+            _fetch("FetchPushDense-v4", "Select the clip in which the black box gets pushed "
+                   "closer to the red target."),
+            *map(_metaworld, METAWORLD_TASKS),
+            _dmc("dm_control/walker-walk-v0", "Select the clip in which the walker walks "
+                 "forward (to the right) faster, upright."),
+            _dmc("dm_control/cheetah-run-v0", _WALK),
+        ]
+    }
+)  # fmt: skip
 
 
 def _registered_spec(env_id: str) -> EnvSpec:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from rlhp.core.layout import ObsLayout
 from rlhp.core.segments import Segment, SegmentCutter
 
 log = logging.getLogger(__name__)
@@ -50,6 +51,9 @@ class LearnedRewardVecEnv(VecEnvWrapper):
     actions; :meth:`rollout_rewards` then computes r̂ for the whole rollout in one pass, which
     the agent adds to what its rollout buffer holds (0, or SB3's bootstrap at a time limit).
     The rewards are the per-step ones: the same model on the same inputs, batched.
+
+    Composite (``Dict``) observations reach the agent as they are; segments and r̂ get them as
+    flat rows (:class:`rlhp.envs.observations.ObsLayout`).
     """
 
     def __init__(
@@ -65,6 +69,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.reward_fn = reward_fn
         self.on_segments = on_segments
         self.cutter = SegmentCutter(venv.num_envs, segment_steps)
+        self.layout = ObsLayout.of(venv.observation_space)
         self.env_steps = 0  # a resumed run sets it from its checkpoint
         self.nonfinite_rewards = 0  # steps whose r̂ was NaN or inf, given 0 instead
         self._obs: Any = None
@@ -99,9 +104,13 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             self.nonfinite_rewards += int(bad.sum())
         return rewards
 
+    def _rows(self, obs: Any) -> Any:
+        return obs if self.layout is None else self.layout.flatten(obs)
+
     def reset(self) -> Any:
-        self._obs = self.venv.reset()
-        return self._obs
+        obs = self.venv.reset()
+        self._obs = self._rows(obs)
+        return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -128,7 +137,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             rewards = np.asarray(self.reward_fn(self._obs, self._actions), dtype=np.float32)
             assert rewards.shape == (self.num_envs,), f"r̂ has shape {rewards.shape}"
             rewards = self._checked(rewards)
-        self._obs = obs
+        self._obs = self._rows(obs)
         self.env_steps += self.num_envs
         return obs, rewards, dones, infos
 

@@ -58,14 +58,23 @@ def _is_classic_control(env: gym.Env) -> bool:
     return type(env.unwrapped).__module__.startswith("gymnasium.envs.classic_control")
 
 
+def _own(env: gym.Env, name: str) -> Any:
+    """``name`` of the env or of a wrapper around it (rlhp's suites give third-party envs their
+    render state in a wrapper: :mod:`rlhp.envs.suites`), else ``None``."""
+    try:
+        return env.get_wrapper_attr(name)
+    except AttributeError:
+        return getattr(env.unwrapped, name, None)
+
+
 def physics_state(env: gym.Env) -> np.ndarray | None:
     """The replayable simulator state of an env: MuJoCo's ``qpos ‖ qvel``, a classic-control
     task's own ``state`` (CartPole's cart and pole, Pendulum's angle and speed, Acrobot's two
     joints, MountainCar's position and speed, which its renderer draws from), or what an env of
-    one's own gives from ``get_render_state()`` (an array; it restores it in
-    ``set_render_state``); else ``None``."""
+    one's own (or a wrapper around it) gives from ``get_render_state()`` (an array; it restores
+    it in ``set_render_state``); else ``None``."""
     unwrapped: Any = env.unwrapped
-    own = getattr(unwrapped, "get_render_state", None)
+    own = _own(env, "get_render_state")
     if callable(own):
         return np.asarray(own(), dtype=np.float64).reshape(-1)
     data = getattr(unwrapped, "data", None)
@@ -96,8 +105,9 @@ def aim_at_robot(env: gym.Env) -> None:
 def set_physics_state(env: gym.Env, state: np.ndarray) -> None:
     """Restore a state captured by :func:`physics_state` (used to render clips)."""
     unwrapped: Any = env.unwrapped
-    if callable(getattr(unwrapped, "set_render_state", None)):
-        unwrapped.set_render_state(np.asarray(state))
+    own = _own(env, "set_render_state")
+    if callable(own):
+        own(np.asarray(state))
     elif hasattr(unwrapped, "model") and hasattr(unwrapped, "set_state"):  # a MujocoEnv
         nq = unwrapped.model.nq
         unwrapped.set_state(state[:nq], state[nq:])

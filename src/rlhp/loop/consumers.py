@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 import time
-from typing import Protocol
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -19,6 +19,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from rlhp.core.layout import ObsLayout
 from rlhp.reward import RewardModel
 
 # Transitions relabelled per r̂ call: bounds the memory of one batch of features.
@@ -102,7 +103,12 @@ def buffered_steps(buf: ReplayBuffer) -> tuple[np.ndarray, np.ndarray]:
     learned on the env's own actions.
     """
     n = buf.buffer_size if buf.full else buf.pos
-    obs = buf.observations[:n]  # (n, n_envs, *obs_shape)
+    held: Any = buf.observations
+    layout = ObsLayout.of(buf.observation_space)
+    if layout is not None:  # a DictReplayBuffer: its parts as the flat rows r̂ reads
+        obs = layout.flatten({key: part[:n] for key, part in held.items()})
+    else:
+        obs = held[:n]  # (n, n_envs, *obs_shape)
     actions = buf.actions[:n]
     space = buf.action_space
     if isinstance(space, gym.spaces.Box):

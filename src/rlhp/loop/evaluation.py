@@ -11,6 +11,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from rlhp.core.rng import seeded_draws
+from rlhp.envs.observations import batch_size
 from rlhp.envs.presets import EnvPreset
 from rlhp.store.rundir import RunDir
 
@@ -55,7 +56,7 @@ def _play(venv: DummyVecEnv, policy: Policy, horizon: int, seed: int) -> np.ndar
 def random_policy(preset: EnvPreset, seed: int) -> Policy:
     space = preset.make_env().action_space
     space.seed(seed)
-    return lambda obs: np.stack([space.sample() for _ in range(len(obs))])
+    return lambda obs: np.stack([space.sample() for _ in range(batch_size(obs))])
 
 
 EVAL_FIELDS = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]

@@ -31,8 +31,10 @@ from rlhp.agents.factory import make_agent, resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.durable import DISK_ERRNOS, atomic_write_text, disk_error_message
 from rlhp.core.errors import RlhpError, Terminated
+from rlhp.core.layout import LAYOUT_KEY, ObsLayout
 from rlhp.core.options import environment
 from rlhp.core.rng import eval_seed, fresh_seed
+from rlhp.envs.observations import normalised_keys
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 from rlhp.feedback.demos import Demos, behaviour_cloning
 from rlhp.loop import warmup
@@ -99,6 +101,9 @@ class Run:
 
         base = DummyVecEnv([lambda: Monitor(preset.make_env()) for _ in range(preset.n_envs)])
         base.seed(cfg.seed)
+        layout = ObsLayout.of(base.observation_space)
+        if layout is not None and self.store.get_meta(LAYOUT_KEY) is None:
+            self.store.set_meta(LAYOUT_KEY, layout.to_json())  # how the segments' rows read
         self.model: RewardModel | None = None
         self.coordinator: Coordinator | None = None
         if self.learned:
@@ -134,7 +139,10 @@ class Run:
         else:
             if preset.normalize_for(cfg.algo):
                 gamma = preset.algo_kwargs.get(cfg.algo, {}).get("gamma", 0.99)
-                self.train_env = VecNormalize(self.reward_env, gamma=gamma)
+                keys = normalised_keys(self.reward_env.observation_space)
+                self.train_env = VecNormalize(
+                    self.reward_env, gamma=gamma, norm_obs=keys != [], norm_obs_keys=keys or None
+                )
             self.agent = make_agent(
                 cfg.algo, self.train_env, preset, cfg.seed, self._tb(), self.device
             )

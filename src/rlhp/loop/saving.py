@@ -137,7 +137,7 @@ def save_normalizer(normalizer: VecNormalize, folder: Path) -> None:
         "epsilon": float(normalizer.epsilon),
         "training": bool(normalizer.training),
         "norm_obs_keys": list(normalizer.norm_obs_keys) if normalizer.norm_obs_keys else None,
-        "fixed_obs": isinstance(normalizer.obs_rms, FixedStats),
+        "fixed_obs": isinstance(getattr(normalizer, "obs_rms", None), FixedStats),
     }
     arrays: dict[str, Any] = {"returns": np.asarray(normalizer.returns)}
     for prefix, stats in _named_stats(normalizer):
@@ -179,22 +179,27 @@ def load_normalizer(folder: Path, venv: VecEnv) -> VecNormalize:
     arrays = _npz(folder / NORMALIZER_STATS)
     for prefix, stats in _named_stats(normalizer):
         _take_stats(arrays, prefix, stats)
-    if settings["fixed_obs"] and not isinstance(normalizer.obs_rms, dict):
-        normalizer.obs_rms = FixedStats.of(normalizer.obs_rms)
+    rms: Any = getattr(normalizer, "obs_rms", None)
+    if settings["fixed_obs"] and isinstance(rms, RunningMeanStd):
+        normalizer.obs_rms = FixedStats.of(rms)  # type: ignore[assignment]
     returns = arrays.get("returns")
-    if returns is None or returns.shape != normalizer.returns.shape:
-        raise UnfitFile(f"{NORMALIZER_STATS}: returns do not fit {venv.num_envs} envs")
-    normalizer.returns = returns.astype(normalizer.returns.dtype)
+    if returns is None or returns.ndim != 1 or returns.dtype.kind != "f":
+        raise UnfitFile(f"{NORMALIZER_STATS}: returns must be a 1-D array of numbers")
+    # Each env's discounted return so far: a resume on as many envs takes them back; an
+    # evaluation or a reader on another number of envs starts from 0 (they only scale rewards).
+    if returns.shape == normalizer.returns.shape:
+        normalizer.returns = returns.astype(normalizer.returns.dtype)
     return normalizer
 
 
 def _named_stats(normalizer: VecNormalize) -> list[tuple[str, RunningMeanStd]]:
     """The normaliser's running statistics by the names they are saved under."""
     named = [("ret", normalizer.ret_rms)]
-    if isinstance(normalizer.obs_rms, dict):
-        named += [(f"obs.{key}", stats) for key, stats in normalizer.obs_rms.items()]
-    else:
-        named.append(("obs", normalizer.obs_rms))
+    obs_rms = getattr(normalizer, "obs_rms", None)  # none where only rewards are normalised
+    if isinstance(obs_rms, dict):
+        named += [(f"obs.{key}", stats) for key, stats in obs_rms.items()]
+    elif obs_rms is not None:
+        named.append(("obs", obs_rms))
     return named
 
 

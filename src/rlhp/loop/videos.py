@@ -28,6 +28,7 @@ import numpy as np
 from rlhp.core.durable import atomic_write_bytes
 from rlhp.core.errors import RlhpError
 from rlhp.core.rng import seeded_draws
+from rlhp.envs.observations import ObsLayout, one_batch
 from rlhp.envs.rendering import choose_gl_backend
 from rlhp.envs.sound import wav_bytes
 from rlhp.envs.wrappers import aim_at_robot, physics_state
@@ -307,6 +308,7 @@ def _record(
     seed: int,
 ) -> Recording:
     env, obs, first = _render_env(preset, seed)
+    layout = ObsLayout.of(env.observation_space)
     out = Recording(fps=env_fps(env), learned_returns=[] if reward_fn is not None else None)
     render_sound = getattr(env.unwrapped, "render_sound", None)
     heard: list[tuple[np.ndarray, list[np.ndarray]]] = []  # per episode: first state, actions
@@ -327,13 +329,15 @@ def _record(
                 state = physics_state(env)
                 heard.append((np.zeros(0) if state is None else state, []))
             for t in range(preset.horizon):
-                action = np.asarray(policy(np.asarray(obs)[None]))[0]
+                batch = one_batch(obs)
+                action = np.asarray(policy(batch))[0]
                 if heard:
                     heard[-1][1].append(action)
                 # r̂ of the step, from the observation before it, as the run's wrapper gives it.
                 r_hat = None
                 if reward_fn is not None:
-                    r_hat = float(reward_fn(np.asarray(obs)[None], action[None])[0])
+                    rows = batch if layout is None else layout.flatten(batch)
+                    r_hat = float(reward_fn(rows, action[None])[0])
                 obs, reward, terminated, truncated, info = env.step(action)
                 true = float(info.get("true_reward", reward))
                 out.true_returns[-1] += true

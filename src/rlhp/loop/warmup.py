@@ -18,11 +18,16 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
+from rlhp.core.layout import ObsLayout
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 
 
 def obs_size(space: gym.Space) -> int:
-    """Numbers per observation (what the state-entropy reward compares)."""
+    """Numbers per observation (what the state-entropy reward compares; a composite one's flat
+    row, :class:`rlhp.envs.observations.ObsLayout`)."""
+    layout = ObsLayout.of(space)
+    if layout is not None:
+        return layout.size
     return int(np.prod(space.shape)) if space.shape else 1
 
 

@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from rlhp.agents.factory import make_agent
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
+from rlhp.envs.observations import Rows, one_batch
 from rlhp.envs.presets import EnvPreset
 from rlhp.loop.checkpoints import Checkpoints, RunState
 from rlhp.reward import RewardModel, make_reward_model
@@ -263,27 +264,29 @@ class LearnedReward(gym.Wrapper):
         rundir, cfg = open_run(run_dir)
         path = Path(model_path) if model_path is not None else _latest_reward_path(rundir, cfg)
         preset = cfg.preset()
-        self._expect_spaces(preset, env)
-        self.reward_model = _reward_model(
-            cfg, preset, env.observation_space, env.action_space, path
-        )
+        self._rows = Rows(env.observation_space)
+        run_space = self._expect_spaces(preset, env, self._rows)
+        self.reward_model = _reward_model(cfg, preset, run_space, env.action_space, path)
         self.model_path = path
         self.nonfinite_rewards = 0  # steps whose r̂ was NaN or inf, given 0 instead
         self._obs: Any = None
 
     @staticmethod
-    def _expect_spaces(preset: EnvPreset, env: gym.Env) -> None:
+    def _expect_spaces(preset: EnvPreset, env: gym.Env, rows: Rows) -> gym.Space:
+        """The run's observation space, once ``env``'s observations give the same rows."""
         run_env = preset.make_env()
         try:
-            want = (run_env.observation_space.shape, run_env.action_space)
+            run_space = run_env.observation_space
+            want = (Rows(run_space).shapes(), run_env.action_space)
         finally:
             run_env.close()
-        got = (env.observation_space.shape, env.action_space)
+        got = (rows.shapes(), env.action_space)
         if want[0] != got[0] or type(want[1]) is not type(got[1]):
             raise RlhpError(
                 f"the run's reward model takes observations {want[0]} and actions {want[1]}, "
                 f"this env has {got[0]} and {got[1]}"
             )
+        return run_space
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -296,7 +299,7 @@ class LearnedReward(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
         info.setdefault("true_reward", float(reward))
-        batch = (np.asarray(self._obs)[None], np.asarray(action)[None])
+        batch = (self._rows(one_batch(self._obs)), np.asarray(action)[None])
         r_hat = float(self.reward_model.predict(*batch)[0])
         if not math.isfinite(r_hat):  # as the run's wrapper does: 0, never a NaN to the agent
             if self.nonfinite_rewards == 0:

@@ -5,17 +5,20 @@ from __future__ import annotations
 import gymnasium as gym
 import torch
 
+from rlhp.core.layout import ObsLayout
 from rlhp.reward.config import REWARD_INPUTS, RewardFitConfig
 from rlhp.reward.data import PairTarget, PreferenceData
-from rlhp.reward.features import FeatureEncoder, FrameEncoder, is_image_space
+from rlhp.reward.features import CompositeEncoder, FeatureEncoder, FrameEncoder, is_image_space
 from rlhp.reward.losses import AdaptiveL2, preference_loss
 from rlhp.reward.model import EnsembleRewardModel, FitResult, RewardModel
-from rlhp.reward.nets import EnsembleCNN, EnsembleMLP, EnsembleNetwork
+from rlhp.reward.nets import EnsembleCNN, EnsembleMLP, EnsembleMultiInput, EnsembleNetwork
 
 __all__ = [
     "AdaptiveL2",
+    "CompositeEncoder",
     "EnsembleCNN",
     "EnsembleMLP",
+    "EnsembleMultiInput",
     "EnsembleRewardModel",
     "FeatureEncoder",
     "FrameEncoder",
@@ -41,7 +44,9 @@ def make_reward_model(
     Input shapes come from the spaces. Frames (a ``(C, H, W)`` integer Box: Atari's stacked
     grayscale, MinAtar's grid) get the paper's CNN on the observation alone (A.2; one
     convolution for frames too small for four); every other space the paper's MuJoCo MLP (A.1)
-    on flat ``obs ‖ action`` features. ``cfg.inputs`` overrides whether the action is an input
+    on flat ``obs ‖ action`` features. Composite observations (a ``Dict`` of parts, kept as flat
+    rows: :mod:`rlhp.envs.observations`) get the MLP on their parts, one-hot where discrete, and a
+    CNN per picture among them (:class:`EnsembleMultiInput`). ``cfg.inputs`` overrides whether the action is an input
     (for frames, as constant planes: :class:`FrameEncoder`).
 
     Raises:
@@ -54,8 +59,29 @@ def make_reward_model(
     with torch.random.fork_rng():
         torch.manual_seed(seed)
         net: EnsembleNetwork
-        encoder: FeatureEncoder | FrameEncoder
-        if is_image_space(observation_space):
+        encoder: FeatureEncoder | FrameEncoder | CompositeEncoder
+        layout = ObsLayout.of(observation_space)
+        if layout is not None:
+            encoder = CompositeEncoder(layout, action_space, cfg.inputs != "obs")
+            if encoder.images:
+                net = EnsembleMultiInput(
+                    cfg.ensemble_size,
+                    encoder.flat_dim,
+                    encoder.frames,
+                    tuple(cfg.hidden),
+                    cfg.leaky_relu_slope,
+                    cfg.dropout,
+                )
+            else:
+                net = EnsembleMLP(
+                    cfg.ensemble_size,
+                    encoder.dim,
+                    tuple(cfg.hidden),
+                    cfg.leaky_relu_slope,
+                    cfg.dropout,
+                    cfg.output,
+                )
+        elif is_image_space(observation_space):
             encoder = FrameEncoder(observation_space, action_space, cfg.inputs == "obs+action")
             c, h, w = encoder.shape
             net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)

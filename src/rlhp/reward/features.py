@@ -7,6 +7,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from rlhp.core.layout import ObsLayout
+
 
 class FeatureEncoder:
     """Turns observations and actions into flat float32 features ``obs ‖ action``.
@@ -125,6 +127,56 @@ class FrameEncoder:
             onehot.reshape(*lead, self.n_actions, 1, 1), (*lead, self.n_actions, *self.shape[1:])
         )
         return np.concatenate([frames, planes], axis=-3)
+
+    def __call__(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(self.numpy(obs, actions))
+
+
+class CompositeEncoder:
+    """Composite observations (flat rows of an :class:`~rlhp.envs.observations.ObsLayout`) and
+    actions as one step's features: the vector parts' numbers, each discrete part one-hot and
+    the action (one-hot if discrete) first, then each picture's pixels, channels first and
+    divided by 255 (for :class:`~rlhp.reward.nets.EnsembleMultiInput`'s CNNs).
+
+    Without pictures the features are standardised with the first training data's statistics,
+    as the MLP's are; with them they are not (pixels are scaled, the CNNs normalise their own
+    activations), and the vector parts go in as they are.
+    """
+
+    def __init__(
+        self, layout: ObsLayout, action_space: gym.Space, with_actions: bool = True
+    ) -> None:
+        self.layout = layout
+        self.obs_shape: tuple[int, ...] = (layout.size,)
+        self.actions = FeatureEncoder(gym.spaces.Box(0, 1, (0,)), action_space, with_actions)
+        self.act_dim = self.actions.act_dim
+        self.with_actions = with_actions
+        self.vectors = [p for p in layout.parts if p.kind == "vector"]
+        self.discrete = [p for p in layout.parts if p.kind == "discrete"]
+        self.images = layout.images
+        self.flat_dim = (
+            sum(p.width for p in self.vectors) + sum(p.n for p in self.discrete) + self.act_dim
+        )
+        self.frames = tuple(p.frame_shape for p in self.images)
+        self.dim = self.flat_dim + sum(int(np.prod(f)) for f in self.frames)
+        self.shape: tuple[int, ...] = (self.dim,)
+        self.standardize = not self.images
+
+    def numpy(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        rows = np.asarray(obs, dtype=np.float32)
+        lead = rows.shape[:-1]
+        cols = [rows[..., self.layout.slices[p.key]] for p in self.vectors]
+        for p in self.discrete:
+            index = np.clip(np.rint(rows[..., self.layout.slices[p.key]][..., 0]), 0, p.n - 1)
+            cols.append(np.eye(p.n, dtype=np.float32)[index.astype(np.int64)])
+        if self.with_actions:
+            cols.append(self.actions.numpy(np.zeros((*lead, 0), np.float32), actions))
+        for p in self.images:
+            pix = rows[..., self.layout.slices[p.key]].reshape(*lead, *p.shape)
+            if p.channels_last:
+                pix = np.moveaxis(pix, -1, -3)
+            cols.append(pix.reshape(*lead, -1) / np.float32(255.0))
+        return np.concatenate(cols, axis=-1)
 
     def __call__(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(self.numpy(obs, actions))

@@ -28,7 +28,7 @@ from rlhp.core.errors import RlhpError
 from rlhp.core.segments import Segment
 from rlhp.reward.config import RewardFitConfig
 from rlhp.reward.data import PreferenceData
-from rlhp.reward.features import FeatureEncoder, FrameEncoder
+from rlhp.reward.features import CompositeEncoder, FeatureEncoder, FrameEncoder
 from rlhp.reward.losses import AdaptiveL2, backward_in_pieces, preference_loss
 from rlhp.reward.nets import EnsembleNetwork
 
@@ -205,7 +205,7 @@ class EnsembleRewardModel(_EnsembleState):
     def __init__(
         self,
         net: EnsembleNetwork,
-        encoder: FeatureEncoder | FrameEncoder,
+        encoder: FeatureEncoder | FrameEncoder | CompositeEncoder,
         cfg: RewardFitConfig,
         reward_std: float = 1.0,
         seed: int = 0,

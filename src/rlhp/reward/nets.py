@@ -360,3 +360,91 @@ class FusedCNN:
         h = F.leaky_relu(torch.baddbmm(self.hidden_b, torch.stack(flat), self.hidden_w), self.slope)
         r = torch.einsum("kbh,kh->b", h, self.out_w) + self.out_b
         return r.float().cpu().numpy()
+
+
+class _MemberMultiInput(nn.Module):
+    """One member over a composite observation: a convolution trunk per picture (batch norm,
+    leaky ReLU, channel dropout, as :class:`_MemberCNN`'s), its features joined with the flat
+    ones, then the MLP's hidden layers and r̂."""
+
+    def __init__(
+        self,
+        flat_dim: int,
+        frames: tuple[tuple[int, int, int], ...],
+        hidden: tuple[int, ...],
+        slope: float,
+        dropout: float,
+        filters: int,
+    ) -> None:
+        super().__init__()
+        self.flat_dim, self.frames, self.slope, self.dropout = flat_dim, frames, slope, dropout
+        self.convs = nn.ModuleList()  # per picture, its convolutions
+        self.norms = nn.ModuleList()  # and the batch norm after each
+        joined = flat_dim
+        for c, h, w in frames:
+            convs, norms = nn.ModuleList(), nn.ModuleList()
+            for kernel, stride in convs_for(h, w):
+                convs.append(nn.Conv2d(c, filters, kernel, stride))
+                norms.append(nn.BatchNorm2d(filters))
+                c, h, w = filters, (h - kernel) // stride + 1, (w - kernel) // stride + 1
+            self.convs.append(convs)
+            self.norms.append(norms)
+            joined += c * h * w
+        dims = [joined, *hidden]
+        self.hidden = nn.ModuleList(
+            nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:], strict=True)
+        )
+        self.out = nn.Linear(dims[-1], 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        parts = [x[:, : self.flat_dim]]
+        start = self.flat_dim
+        for (c, h, w), convs, norms in zip(self.frames, self.convs, self.norms, strict=True):
+            f = x[:, start : start + c * h * w].reshape(-1, c, h, w)
+            start += c * h * w
+            for conv, norm in zip(convs, norms, strict=True):  # type: ignore[call-overload]
+                f = F.leaky_relu(norm(conv(f)), self.slope)
+                if self.dropout > 0:
+                    f = F.dropout2d(f, self.dropout, self.training)
+            parts.append(f.flatten(1))
+        joined = torch.cat(parts, dim=1)
+        for layer in self.hidden:
+            joined = F.leaky_relu(layer(joined), self.slope)
+        return self.out(joined).squeeze(-1)
+
+    def weights(self) -> list[torch.Tensor]:
+        return [m.weight for m in self.modules() if isinstance(m, (nn.Conv2d, nn.Linear))]
+
+
+class EnsembleMultiInput(EnsembleNetwork):
+    """``k`` members over composite observations with pictures among their parts (a Dict of a
+    camera image and a vector, say): the paper's CNN (A.2) on each picture, the MuJoCo MLP (A.1)
+    on the joined features. Input: features ``(B, flat_dim + Σ C·H·W)``, the flat parts first and
+    each picture's pixels after them (:class:`rlhp.reward.features.CompositeEncoder`), or
+    ``(k, B, ...)`` one batch per member; output raw rewards ``(k, B)``."""
+
+    def __init__(
+        self,
+        k: int,
+        flat_dim: int,
+        frames: tuple[tuple[int, int, int], ...],
+        hidden: tuple[int, ...],
+        slope: float = 0.01,
+        dropout: float = 0.0,
+        filters: int = CNN_FILTERS,
+    ) -> None:
+        super().__init__()
+        self.k = k
+        self.members = nn.ModuleList(
+            _MemberMultiInput(flat_dim, frames, hidden, slope, dropout, filters) for _ in range(k)
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == 2:
+            return torch.stack([m(x) for m in self.members])
+        assert x.shape[0] == self.k, f"expected {self.k} members, got input {tuple(x.shape)}"
+        return torch.stack([m(x[j]) for j, m in enumerate(self.members)])
+
+    def l2(self) -> torch.Tensor:
+        weights = [w for m in self.members for w in m.weights()]  # type: ignore[operator]
+        return torch.stack([(w**2).sum() for w in weights]).sum()

@@ -19,7 +19,10 @@ An export is one ZIP file that needs nothing of rlhp to read:
 * ``segments/<id>.npz``: each shown segment's arrays (NumPy's ``.npz``, no pickled objects),
   ``obs`` (in the env's dtype: uint8 frames stay uint8), ``actions``, ``true_rewards`` (1-D),
   each with one row per step, ``states`` (the simulator state before each step, where the env
-  has one) and ``env_step`` (a scalar).
+  has one) and ``env_step`` (a scalar). For an env with composite observations (a ``Dict``),
+  ``obs`` holds one flat float32 row per step and the manifest's ``obs_layout`` says where each
+  part lies: a list of ``{"key", "shape", "kind" ("vector", "image" or "discrete"), "n"}``, in
+  row order, each part taking ``prod(shape)`` numbers (a discrete one its index, of ``n``).
 
 ``rlhp import`` checks the whole file against this before it writes anything: a file that is
 not as described (or larger than the limits below allow) is refused with one line, and leaves
@@ -50,6 +53,7 @@ import numpy as np
 from rlhp.core.durable import fsync_dir
 from rlhp.core.errors import RlhpError
 from rlhp.core.judgements import Judgement
+from rlhp.core.layout import LAYOUT_KEY, ObsLayout
 from rlhp.store import Store
 from rlhp.store.backup import source_and_target
 from rlhp.store.records import _array, _pack, _unpack
@@ -95,6 +99,8 @@ def export_labels(run_dir: str | Path, out: str | Path) -> dict[str, Any]:
         "queries": len(query_ids),
         "segments": len(segments),
     }
+    if meta.get(LAYOUT_KEY) is not None:
+        manifest[LAYOUT_KEY] = meta[LAYOUT_KEY]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".partial")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -201,6 +207,11 @@ def _check_manifest(raw: bytes) -> dict[str, Any]:
         )
     _int(version, "the manifest's version", 1)
     _name(manifest.get("env_id"), "the manifest's env_id")
+    if LAYOUT_KEY in manifest:
+        try:
+            ObsLayout.from_json(manifest[LAYOUT_KEY])
+        except ValueError as exc:
+            raise _Bad(f"the manifest's {LAYOUT_KEY}: {exc}") from None
     return manifest
 
 
@@ -330,8 +341,12 @@ def import_labels(path: str | Path, run_dir: str | Path) -> dict[str, Any]:
     with zf:
         segment_ids = sorted({s for j in judgements for s in j["segment_ids"]})
         try:
+            layout = manifest.get(LAYOUT_KEY)
+            width = ObsLayout.from_json(layout).size if layout is not None else None
             for sid in segment_ids:  # all checked before anything is written
-                _segment(zf, sid)
+                obs = _segment(zf, sid)["obs"]
+                if width is not None and (obs.ndim != 2 or obs.shape[1] != width):
+                    raise _Bad(f"segment {sid}'s obs are not rows of the layout's {width} numbers")
         except (_Bad, ValueError, zipfile.BadZipFile) as exc:
             raise RlhpError(f"{path}: a damaged rlhp labels export ({exc})") from None
         made = not rundir.root.exists()
@@ -417,6 +432,8 @@ def _write_store(
         # Meta values are JSON, as Store.set_meta writes them.
         if manifest.get("env_id"):
             store.set_meta("env_id", manifest["env_id"])
+        if manifest.get(LAYOUT_KEY) is not None:
+            store.set_meta(LAYOUT_KEY, manifest[LAYOUT_KEY])
         store.set_meta(IMPORTED_KEY, {"file": str(Path(path).resolve()), **manifest})
 
 
