@@ -30,3 +30,7 @@ else
 fi
 # MinAtar's games (rlhp.envs.pixels): its game logic only, not its plotting dependencies.
 pip install -q --no-deps "minatar==1.0.15"
+if [ "$want" = "test" ]; then
+  # Meta-World for the suites' tests, on the MuJoCo installed above (its own pin is mujoco==3.3.0).
+  pip install -q --no-deps "metaworld==3.1.2" "etils>=1.5"
+fi

@@ -690,7 +690,9 @@ def _minigrid(env_id: str, horizon: int, instructions: str, **run: Any) -> EnvPr
         algo_kwargs={"ppo": dict(_MINIGRID_PPO)},
         register=register_minigrid,
         wrap=minigrid_wrappers,
-        run_defaults=run,
+        # A deterministic grid policy turns on the spot where its best action is uncertain:
+        # evaluations sample, as training does.
+        run_defaults={"eval_deterministic": False, **run},
     )
 
 

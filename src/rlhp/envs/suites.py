@@ -118,8 +118,43 @@ class GridState(gym.Wrapper):
         u.carrying = WorldObj.decode(*map(int, s[5:8])) if s[5] > 1 else None
 
 
+class VisibleProgress(gym.Wrapper):
+    """What synthetic teachers judge on MiniGrid (``info["label_reward"]``): the env's reward
+    plus the progress a person sees in a clip, as a potential difference (Ng et al. 1999, so the
+    best policy is unchanged): Φ = stage − 0.05 · steps to the stage's target, the stage being 0
+    before the key is held, 1 with it, 2 once the door is open (the key, then the door, then the
+    goal square as target; rooms without a key or door have the goal as their only target). On
+    the env's own reward, which pays only on arrival, every clip of an agent that has not yet
+    reached the goal would be judged equal."""
+
+    def _potential(self) -> float:
+        u: Any = self.env.unwrapped
+        found: dict[str, Any] = {}
+        for x in range(u.width):
+            for y in range(u.height):
+                obj = u.grid.get(x, y)
+                if obj is not None and obj.type in ("key", "door", "goal"):
+                    found.setdefault(obj.type, (x, y, obj))
+        held = u.carrying is not None and u.carrying.type == "key"
+        door = found.get("door")
+        opened = door is not None and door[2].is_open
+        stage = 2 if opened or door is None else 1 if held else 0
+        target = {0: found.get("key") or door, 1: door, 2: found.get("goal")}[stage]
+        if target is None:
+            return float(stage)
+        ax, ay = u.agent_pos
+        return stage - 0.05 * (abs(ax - target[0]) + abs(ay - target[1]))
+
+    def step(self, action: Any):
+        before = self._potential()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        info["label_reward"] = float(reward) + self._potential() - before
+        return obs, reward, terminated, truncated, info
+
+
 def minigrid_wrappers(env: gym.Env) -> gym.Env:
-    return GridState(SymbolicView(Absorbing(env)))
+    return GridState(SymbolicView(VisibleProgress(Absorbing(env))))
 
 
 def register_minigrid() -> None:
