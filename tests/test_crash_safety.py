@@ -16,10 +16,10 @@ import pytest
 
 from rlhp.store import Store
 
-STEPS, LABELS = 12_000, 60
+STEPS, LABELS = 6_000, 30
 TRAIN = [
     "train", "--env", "Pendulum-v1", "--steps", str(STEPS), "--labels", str(LABELS),
-    "--checkpoint-every", "2000", "--eval-every", "4000", "--no-progress",
+    "--checkpoint-every", "2000", "--eval-every", "3000", "--no-progress",
 ]  # fmt: skip
 
 

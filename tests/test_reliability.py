@@ -536,7 +536,8 @@ def beating(run_dir: Path, worker: str) -> bool:
 def test_a_worker_busy_in_a_long_batch_keeps_beating(tmp_path):
     """The labeller answers the first labels in one go: with a teacher that takes 0.4 s an
     answer, 15 answers keep its loop busy for 6 s, three times the heartbeat limit. It beats
-    from a thread of its own meanwhile, so it is not taken for hung."""
+    from a thread of its own meanwhile, so it is not taken for hung. (Five labels after those
+    15: each later one costs 0.4 s more of the test.)"""
     (tmp_path / "slow_teacher.py").write_text(
         "import time\n\n"
         "def judge(left, right):\n"
@@ -545,7 +546,7 @@ def test_a_worker_busy_in_a_long_batch_keeps_beating(tmp_path):
     )
     proc = subprocess.run(
         [sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "3000",
-         "--labels", "30", "--initial-labels", "15", "--eval-every", "3000", "--no-progress",
+         "--labels", "20", "--initial-labels", "15", "--eval-every", "3000", "--no-progress",
          "--teacher", f"python:{tmp_path / 'slow_teacher.py'}:judge",
          "--run-dir", str(tmp_path / "run")],
         capture_output=True, text=True, timeout=600,
@@ -553,7 +554,7 @@ def test_a_worker_busy_in_a_long_batch_keeps_beating(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "sent no heartbeat" not in proc.stderr, proc.stderr[-2000:]
-    assert json.loads((tmp_path / "run" / "summary.json").read_text())["labels_used"] == 30
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["labels_used"] == 20
 
 
 def test_the_page_is_alive_only_while_it_answers_http(tmp_path):
