@@ -135,6 +135,21 @@ def one_batch(obs: Any) -> Any:
     return np.asarray(obs)[None]
 
 
+def pictures_first(venv: Any) -> Any:
+    """``venv`` with its Dict's channel-last pictures made channels-first, as SB3 would wrap it
+    (``VecTransposeImage``), where it has such pictures; else ``venv`` itself. rlhp wraps it
+    *under* ``VecNormalize``: SB3 wraps it above, and then stores the observations that
+    ``VecNormalize`` keeps, untransposed, in a replay buffer made for transposed ones."""
+    from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+    from stable_baselines3.common.vec_env import VecTransposeImage
+
+    space = venv.observation_space
+    parts: list[Any] = list(space.spaces.values()) if isinstance(space, gym.spaces.Dict) else []
+    if any(is_image_space(s) and not is_image_space_channels_first(s) for s in parts):
+        return VecTransposeImage(venv)
+    return venv
+
+
 def normalised_keys(space: gym.Space) -> list[str] | None:
     """The parts of a ``Dict`` that ``VecNormalize`` standardises: its Boxes that are not
     pictures (a Discrete cannot be, and SB3's CNN scales pictures itself); ``None`` for any

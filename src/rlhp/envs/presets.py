@@ -655,13 +655,16 @@ PRESETS[MELODY_ID] = EnvPreset(
 # The suites of rlhp.envs.suites, each an optional extra. Their observations are Dicts (but
 # Meta-World's), read by SB3's MultiInputPolicy and r̂'s per-part encoders; the paper's fixed
 # horizon is each env's own episode length, with its end made absorbing where the env ends early.
-_MINIGRID_PPO = {  # rl-baselines3-zoo's ppo.yml, minigrid-defaults (solves DoorKey-5x5 in 1e5)
+# rl-baselines3-zoo's ppo.yml, minigrid-defaults (solves DoorKey-5x5 in 1e5), with an entropy
+# bonus of 0.01 (the zoo's is 0), as the paper gives its Atari agents: on r̂ without it the
+# policy settled on one action within 50k steps (measured, DoorKey-5x5).
+_MINIGRID_PPO = {
     "n_steps": 128,
     "batch_size": 64,
     "gae_lambda": 0.95,
     "gamma": 0.99,
     "n_epochs": 10,
-    "ent_coef": 0.0,
+    "ent_coef": 0.01,
     "learning_rate": 2.5e-4,
     "clip_range": 0.2,
 }

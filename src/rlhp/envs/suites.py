@@ -119,13 +119,17 @@ class GridState(gym.Wrapper):
 
 
 class VisibleProgress(gym.Wrapper):
-    """What synthetic teachers judge on MiniGrid (``info["label_reward"]``): the env's reward
-    plus the progress a person sees in a clip, as a potential difference (Ng et al. 1999, so the
-    best policy is unchanged): Φ = stage − 0.05 · steps to the stage's target, the stage being 0
-    before the key is held, 1 with it, 2 once the door is open (the key, then the door, then the
-    goal square as target; rooms without a key or door have the goal as their only target). On
-    the env's own reward, which pays only on arrival, every clip of an agent that has not yet
-    reached the goal would be judged equal."""
+    """What synthetic teachers judge on MiniGrid (``info["label_reward"]``): how far along the
+    task the agent is after each step, as a person watching a clip sees it: Φ = stage − 0.05 ·
+    steps to the stage's target, the stage being 0 before the key is held, 1 with it, 2 once the
+    door is open (the key, then the door, then the goal square as target; rooms without a key or
+    door have the goal as their only target), and 3 once the goal is reached. A clip that spends
+    its steps further along wins. On the env's own reward, which pays only on arrival, every
+    clip of an agent that has not yet reached the goal would be judged equal.
+
+    Measured: judged instead by the progress made within a clip (a potential difference, whose
+    best policy is the env's own), r̂ learned to pay the pick-up action wherever it was taken,
+    and the agent picked up the key and then pressed pick-up for the rest of the episode."""
 
     def _potential(self) -> float:
         u: Any = self.env.unwrapped
@@ -145,11 +149,15 @@ class VisibleProgress(gym.Wrapper):
         ax, ay = u.agent_pos
         return stage - 0.05 * (abs(ax - target[0]) + abs(ay - target[1]))
 
+    def reset(self, **kwargs: Any):
+        self._done = False
+        return self.env.reset(**kwargs)
+
     def step(self, action: Any):
-        before = self._potential()
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self._done = self._done or bool(terminated)  # the goal reached (and absorbing after)
         info = dict(info)
-        info["label_reward"] = float(reward) + self._potential() - before
+        info["label_reward"] = 3.0 if self._done else self._potential()
         return obs, reward, terminated, truncated, info
 
 

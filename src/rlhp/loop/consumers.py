@@ -106,7 +106,11 @@ def buffered_steps(buf: ReplayBuffer) -> tuple[np.ndarray, np.ndarray]:
     held: Any = buf.observations
     layout = ObsLayout.of(buf.observation_space)
     if layout is not None:  # a DictReplayBuffer: its parts as the flat rows r̂ reads
-        obs = layout.flatten({key: part[:n] for key, part in held.items()})
+        # SB3 keeps a Discrete part as shape (1,), the layout as its index alone.
+        discrete = {p.key for p in layout.parts if p.kind == "discrete"}
+        obs = layout.flatten(
+            {key: part[:n, ..., 0] if key in discrete else part[:n] for key, part in held.items()}
+        )
     else:
         obs = held[:n]  # (n, n_envs, *obs_shape)
     actions = buf.actions[:n]

@@ -31,6 +31,19 @@ def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> n
         seed: seeds the episodes' initial states and a sampling policy's draws
             (:func:`seeded_draws`).
     """
+    return evaluate_episodes(preset, policy, n_episodes, seed)[0]
+
+
+# Where an env says that an episode succeeded: Meta-World's ``info["success"]``,
+# Gymnasium-Robotics' ``info["is_success"]`` (1.0 at each step the task is done).
+SUCCESS_KEYS = ("success", "is_success")
+
+
+def evaluate_episodes(
+    preset: EnvPreset, policy: Policy, n_episodes: int, seed: int
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`evaluate`'s returns, and whether each episode succeeded at some step, for envs
+    that say so in ``info`` (:data:`SUCCESS_KEYS`; ``None`` for the others)."""
     venv = DummyVecEnv([preset.make_env for _ in range(n_episodes)])
     try:
         with seeded_draws(seed):
@@ -39,18 +52,27 @@ def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> n
         venv.close()
 
 
-def _play(venv: DummyVecEnv, policy: Policy, horizon: int, seed: int) -> np.ndarray:
+def _play(
+    venv: DummyVecEnv, policy: Policy, horizon: int, seed: int
+) -> tuple[np.ndarray, np.ndarray | None]:
     venv.seed(seed)
     obs: Any = venv.reset()
     returns = np.zeros(venv.num_envs)
     playing = np.ones(venv.num_envs, dtype=bool)
+    succeeded = np.zeros(venv.num_envs, dtype=bool)
+    told = False
     for _ in range(horizon):
         obs, _, dones, infos = venv.step(policy(obs))
         returns += playing * np.array([info["true_reward"] for info in infos])
+        for i, info in enumerate(infos):
+            for key in SUCCESS_KEYS:
+                if key in info:
+                    told = True
+                    succeeded[i] |= bool(playing[i] and float(info[key]) >= 1.0)
         playing &= ~np.array([bool(info.get("game_over")) for info in infos])
         if dones.all() or not playing.any():
             break
-    return returns
+    return returns, succeeded if told else None
 
 
 def random_policy(preset: EnvPreset, seed: int) -> Policy:

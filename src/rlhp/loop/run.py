@@ -34,7 +34,7 @@ from rlhp.core.errors import RlhpError, Terminated
 from rlhp.core.layout import LAYOUT_KEY, ObsLayout
 from rlhp.core.options import environment
 from rlhp.core.rng import eval_seed, fresh_seed
-from rlhp.envs.observations import normalised_keys
+from rlhp.envs.observations import normalised_keys, pictures_first
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 from rlhp.feedback.demos import Demos, behaviour_cloning
 from rlhp.loop import warmup
@@ -131,7 +131,7 @@ class Run:
             self.coordinator.add_segments if self.coordinator is not None else None,
             show_game_ends=cfg.show_game_ends,
         )
-        self.train_env: VecEnv = self.reward_env
+        self.train_env: VecEnv = pictures_first(self.reward_env)
         self.agent: BaseAlgorithm
         ckpt = self.checkpoints.latest() if plan.resume else None
         if ckpt is not None:
@@ -141,7 +141,7 @@ class Run:
                 gamma = preset.algo_kwargs.get(cfg.algo, {}).get("gamma", 0.99)
                 keys = normalised_keys(self.reward_env.observation_space)
                 self.train_env = VecNormalize(
-                    self.reward_env, gamma=gamma, norm_obs=keys != [], norm_obs_keys=keys or None
+                    self.train_env, gamma=gamma, norm_obs=keys != [], norm_obs_keys=keys or None
                 )
             self.agent = make_agent(
                 cfg.algo, self.train_env, preset, cfg.seed, self._tb(), self.device
@@ -210,7 +210,7 @@ class Run:
             RolloutReward(
                 env,
                 self.model.predict if self.model is not None else None,
-                scaled=self.train_env is not env,
+                scaled=isinstance(self.train_env, VecNormalize),
             ),
         ]
         if self.coordinator is not None:
@@ -383,7 +383,7 @@ class Run:
     def _restore(self, ckpt: Path) -> None:
         saved = self.checkpoints.state(ckpt)
         cfg, trust = self.cfg, self.plan.trust
-        normalizer = Checkpoints.normalizer(ckpt, self.reward_env, trust)
+        normalizer = Checkpoints.normalizer(ckpt, self.train_env, trust)
         if normalizer is not None:
             self.train_env = normalizer
         self.agent = Checkpoints.agent(

@@ -21,7 +21,7 @@ from typing import Any
 from rlhp.core.errors import RlhpError
 from rlhp.core.rng import eval_seed, fresh_seed
 from rlhp.loop.checkpoints import Checkpoints, RunState
-from rlhp.loop.evaluation import evaluate
+from rlhp.loop.evaluation import evaluate_episodes
 from rlhp.readers.api import find_checkpoint, list_checkpoints, load, open_run
 from rlhp.reward.reliability import labeller_table
 from rlhp.store import Store
@@ -80,7 +80,17 @@ def evaluate_run(
     first = fresh_seed(run.config.seed) if seed is None else seed
     if deterministic is None:
         deterministic = run.config.eval_deterministic
-    returns = evaluate(run.preset, lambda obs: run.predict(obs, deterministic), n, first)
+    returns, success = evaluate_episodes(
+        run.preset, lambda obs: run.predict(obs, deterministic), n, first
+    )
+    played: list[dict[str, Any]] = [
+        {"episode": k, "seed": first + k, "true_return": float(r)} for k, r in enumerate(returns)
+    ]
+    extra: dict[str, Any] = {}
+    if success is not None:  # the env says when an episode succeeds (Meta-World, Fetch)
+        for ep, ok in zip(played, success, strict=True):
+            ep["success"] = bool(ok)
+        extra["success_rate"] = float(np.mean(success))
     return {
         "run_dir": str(run_dir),
         "env": run.config.env_id,
@@ -88,12 +98,10 @@ def evaluate_run(
         "env_steps": run.env_steps,
         "policy": "deterministic" if deterministic else "sampled",
         "seed": first,
-        "episodes": [
-            {"episode": k, "seed": first + k, "true_return": float(r)}
-            for k, r in enumerate(returns)
-        ],
+        "episodes": played,
         "true_return": float(np.mean(returns)),
         "true_return_std": float(np.std(returns)),
+        **extra,
     }
 
 
@@ -109,6 +117,8 @@ def format_evaluation(result: dict[str, Any]) -> str:
         f"mean {result['true_return']:.2f} ± {result['true_return_std']:.2f} "
         f"over {len(result['episodes'])} episodes"
     )
+    if "success_rate" in result:
+        lines.append(f"success rate {result['success_rate']:.0%} (the env's own test of the task)")
     return "\n".join(lines)
 
 
