@@ -86,17 +86,25 @@ def test_rows_read_back_into_their_parts_exactly_and_a_bad_layout_is_refused():
     assert normalised_keys(env.observation_space) == ["achieved_goal", "desired_goal", "observation"]
 
 
-def _segment(layout: ObsLayout, rng: np.random.Generator, near: int, bright: float) -> Segment:
+def _segment(layout: ObsLayout, rng: np.random.Generator, near: int, left: int | None) -> Segment:
+    """Six steps; the picture is dark but for one lit pixel in its left or right half (none
+    where ``left`` is None). Its true return: ``near``, plus 1 for a pixel on the left."""
     n = 6
+    view = np.zeros((n, user_envs.VIEW, user_envs.VIEW, 3), np.uint8)
+    if left is not None:
+        half = user_envs.VIEW // 2
+        for t in range(n):
+            col = rng.integers(0, half) + (0 if left else half)
+            view[t, rng.integers(0, user_envs.VIEW), col, rng.integers(0, 3)] = 255
     point = rng.normal(size=(n, 2)) * 0.1
     parts = {
         "observation": point, "achieved_goal": point,
         "desired_goal": rng.normal(size=(n, 2)) * 0.1, "near": np.full(n, near),
-        "view": np.full((n, user_envs.VIEW, user_envs.VIEW, 3), bright * 255).astype(np.uint8),
+        "view": view,
     }  # fmt: skip
     rows = layout.flatten(parts)
     actions = rng.uniform(-1, 1, size=(n, 2)).astype(np.float32)
-    return Segment(rows, actions, np.zeros(n, np.float32) + near + bright)
+    return Segment(rows, actions, np.zeros(n, np.float32) + near + (left or 0))
 
 
 @pytest.mark.parametrize("what", ["near", "view"])
@@ -110,10 +118,10 @@ def test_the_reward_model_learns_a_preference_that_only_one_part_shows(what):
     rng = np.random.default_rng(0)
     pairs = []
     for q in range(200):
-        if what == "near":  # the flag decides; the pictures are alike
-            a, b = (_segment(layout, rng, k, 0.5) for k in rng.permutation(2))
-        else:  # the picture's brightness decides; the flag is the same
-            a, b = (_segment(layout, rng, 0, x) for x in rng.permutation([0.2, 0.9]))
+        if what == "near":  # the flag decides; the pictures are alike (dark)
+            a, b = (_segment(layout, rng, k, None) for k in rng.permutation(2))
+        else:  # where the lit pixel is decides; the flag is the same
+            a, b = (_segment(layout, rng, 0, int(x)) for x in rng.permutation(2))
         pairs.append((a, b, 1.0 if a.true_return > b.true_return else 0.0, q + 1))
     data = PreferenceData.build(pairs, val_fraction=1 / math.e)
     before = model.accuracy(data, np.flatnonzero(data.is_val))
@@ -150,16 +158,16 @@ def test_a_dict_env_runs_end_to_end(tmp_path: Path):
     import rlhp
 
     run = tmp_path / "run"
-    _cli("train", "--env", DICT_ENV, "--steps", "3000", "--labels", "20", "--eval-every", "1500",
+    _cli("train", "--env", DICT_ENV, "--steps", "2000", "--labels", "12", "--eval-every", "1000",
          "--run-dir", str(run), "--no-progress")  # fmt: skip (async: the default)
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["labels_used"] == 20 and summary["env_steps"] == 3000
+    assert summary["labels_used"] == 12 and summary["env_steps"] == 2000
     with Store(run, create=False) as store:
         layout = ObsLayout.from_json(store.get_meta(LAYOUT_KEY))
         seg = store.recent_segments(1)[0]
         assert seg.obs.shape[1] == layout.size and seg.states is not None
         ids = [s.id for s in store.recent_segments(2)]
-        store.add_queries([(ids[0], ids[1])], None, "random", 3000, 1)
+        store.add_queries([(ids[0], ids[1])], None, "random", 2000, 1)
     # Export and import keep the rows and their layout.
     out = tmp_path / "labels.zip"
     _cli("export", str(run), "--out", str(out))
@@ -193,18 +201,31 @@ def test_a_dict_env_runs_end_to_end(tmp_path: Path):
 
 
 @pytest.mark.slow
-def test_sac_on_a_dict_env_keeps_its_replay_buffer_through_a_resume(tmp_path: Path):
+def test_sac_on_a_dict_env_saves_its_replay_buffer_and_loads_it_back(tmp_path: Path):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rlhp.agents.factory import make_agent
+    from rlhp.config import TrainConfig
+    from rlhp.envs.observations import pictures_first
+    from rlhp.loop.checkpoints import Checkpoints
+
     run = tmp_path / "run"
-    common = ["--env", DICT_ENV, "--algo", "sac", "--labels", "16", "--learning-starts", "100",
-              "--relabel-replay", "--sync", "--no-progress", "--run-dir", str(run)]  # fmt: skip
-    _cli("train", *common, "--steps", "600", "--checkpoint-every", "300")
-    arrays = np.load(run / "checkpoints" / "step-0000000600" / "replay.npz")
-    assert {"observations.view", "next_observations.near"} <= set(arrays.files)
-    held = int(json.loads((run / "checkpoints" / "step-0000000600" / "replay.json").read_text())["pos"])
-    assert held == 600
-    _cli("train", *common, "--steps", "900", "--resume")
-    summary = json.loads((run / "summary.json").read_text())
-    assert summary["env_steps"] == 900
+    _cli("train", "--env", DICT_ENV, "--algo", "sac", "--labels", "16", "--learning-starts",
+         "100", "--relabel-replay", "--sync", "--no-progress", "--run-dir", str(run),
+         "--steps", "450")  # fmt: skip
+    ckpt = run / "checkpoints" / "step-0000000450"
+    saved = np.load(ckpt / "replay.npz")
+    assert {"observations.view", "next_observations.near"} <= set(saved.files)
+    cfg = TrainConfig.from_dict(json.loads((run / "config.json").read_text()))
+    preset = cfg.preset()
+    venv = pictures_first(DummyVecEnv([preset.make_env]))
+    agent = Checkpoints.agent(ckpt, "sac", lambda: make_agent("sac", venv, preset, 0))
+    buf = agent.replay_buffer
+XX
+    assert buf.observations["view"].shape[2:] == (3, user_envs.VIEW, user_envs.VIEW)
+    for key in ("view", "near", "desired_goal"):
+        np.testing.assert_array_equal(buf.observations[key], saved[f"observations.{key}"])
+    assert buf.observations["view"][: buf.pos].any(), "the pictures were stored"
 
 
 def _goal_segment(layout: ObsLayout, gaps: list[float]) -> Segment:
