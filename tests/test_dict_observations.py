@@ -12,6 +12,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+
 import user_envs
 from rlhp.cli import main
 from rlhp.core.layout import LAYOUT_KEY, ObsLayout
@@ -45,7 +46,11 @@ class _Nested(gym.Env):
         return self._obs(), 0.0, False, False, {}
 
     def _obs(self):
-        return {"arm": (np.array([0.5, -0.5], np.float32), 2), "mission": "go", "grip": np.array([1, 0], np.int8)}
+        return {
+            "arm": (np.array([0.5, -0.5], np.float32), 2),
+            "mission": "go",
+            "grip": np.array([1, 0], np.int8),
+        }
 
 
 def test_a_nested_space_becomes_a_flat_dict_of_its_numeric_parts_without_the_text():
@@ -83,7 +88,11 @@ def test_rows_read_back_into_their_parts_exactly_and_a_bad_layout_is_refused():
         with pytest.raises(ValueError):
             ObsLayout.from_json(bad)
     # VecNormalize standardises the vector parts only: not the flag, not the picture.
-    assert normalised_keys(env.observation_space) == ["achieved_goal", "desired_goal", "observation"]
+    assert normalised_keys(env.observation_space) == [
+        "achieved_goal",
+        "desired_goal",
+        "observation",
+    ]
 
 
 def _segment(layout: ObsLayout, rng: np.random.Generator, near: int, left: int | None) -> Segment:
@@ -151,15 +160,26 @@ def _cli(*args: str) -> None:
 
 @pytest.mark.slow
 def test_a_dict_env_runs_end_to_end(tmp_path: Path):
+    import rlhp
     from rlhp.readers.api import LearnedReward
     from rlhp.web.server import LabelServer
     from test_web_api import TOKEN, Client
 
-    import rlhp
-
     run = tmp_path / "run"
-    _cli("train", "--env", DICT_ENV, "--steps", "2000", "--labels", "12", "--eval-every", "1000",
-         "--run-dir", str(run), "--no-progress")  # fmt: skip (async: the default)
+    _cli(
+        "train",
+        "--env",
+        DICT_ENV,
+        "--steps",
+        "2000",
+        "--labels",
+        "12",
+        "--eval-every",
+        "1000",
+        "--run-dir",
+        str(run),
+        "--no-progress",
+    )  # fmt: skip (async: the default)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["labels_used"] == 12 and summary["env_steps"] == 2000
     with Store(run, create=False) as store:
@@ -221,7 +241,7 @@ def test_sac_on_a_dict_env_saves_its_replay_buffer_and_loads_it_back(tmp_path: P
     venv = pictures_first(DummyVecEnv([preset.make_env]))
     agent = Checkpoints.agent(ckpt, "sac", lambda: make_agent("sac", venv, preset, 0))
     buf = agent.replay_buffer
-XX
+    assert buf is not None and 0 < buf.pos < 450  # the steps after the first labels' play
     assert buf.observations["view"].shape[2:] == (3, user_envs.VIEW, user_envs.VIEW)
     for key in ("view", "near", "desired_goal"):
         np.testing.assert_array_equal(buf.observations[key], saved[f"observations.{key}"])
@@ -232,7 +252,11 @@ def _goal_segment(layout: ObsLayout, gaps: list[float]) -> Segment:
     n = len(gaps)
     achieved = np.zeros((n, 3))
     achieved[:, 0] = gaps
-    parts = {"achieved_goal": achieved, "desired_goal": np.zeros((n, 3)), "observation": np.zeros((n, 10))}
+    parts = {
+        "achieved_goal": achieved,
+        "desired_goal": np.zeros((n, 3)),
+        "observation": np.zeros((n, 10)),
+    }
     return Segment(layout.flatten(parts), np.zeros((n, 4), np.float32), np.zeros(n, np.float32))
 
 

@@ -9,6 +9,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+
 from rlhp.cli import main
 from rlhp.core.errors import RlhpError
 from rlhp.core.layout import ObsLayout
