@@ -18,8 +18,11 @@ absorbing state: the agent stays where it ended, earning nothing, until the hori
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib
+import io
+import sys
 from types import SimpleNamespace
 from typing import Any
 
@@ -38,8 +41,15 @@ EXTRAS = {
 
 
 def needs(module: str) -> Any:
-    """Import a suite's package, or fail in one line naming the extra that installs it."""
+    """Import a suite's package, or fail in one line naming the extra that installs it.
+
+    Gymnasium-Robotics prints a notice about its Adroit hand tasks' rewards on import (to
+    stderr, in every process that makes one of its envs); rlhp's presets use none of them, and
+    the notice is kept out of a run's output."""
     try:
+        if module == "gymnasium_robotics" and module not in sys.modules:
+            with contextlib.redirect_stderr(io.StringIO()):
+                return importlib.import_module(module)
         return importlib.import_module(module)
     except ImportError as exc:
         extra = EXTRAS[module]
@@ -228,7 +238,10 @@ METAWORLD_TASKS = ("button-press-v3", "door-open-v3", "drawer-open-v3", "window-
 def metaworld_env(task: str, render_mode: str | None = None, **kwargs: Any) -> gym.Env:
     """One Meta-World task (MT1: its goal positions drawn afresh each episode)."""
     needs("metaworld")
-    return gym.make("Meta-World/MT1", env_name=task, render_mode=render_mode, **kwargs)
+    # Meta-World's observations leave their declared bounds (its hand's reach is the bounds):
+    # Gymnasium's env checker would warn at every step.
+    return gym.make("Meta-World/MT1", env_name=task, render_mode=render_mode,
+                    disable_env_checker=True, **kwargs)  # fmt: skip
 
 
 class SceneState(gym.Wrapper):
@@ -265,7 +278,8 @@ def register_metaworld() -> None:
     for task in METAWORLD_TASKS:
         env_id = f"rlhp/MetaWorld-{task}"
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point=functools.partial(metaworld_env, task))
+            gym.register(env_id, entry_point=functools.partial(metaworld_env, task),
+                         disable_env_checker=True)  # fmt: skip
 
 
 # -- DeepMind Control (Shimmy) ---------------------------------------------------------------
