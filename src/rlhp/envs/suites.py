@@ -62,21 +62,36 @@ class Absorbing(gym.Wrapper):
     """After the env's own episode end the agent stays where it ended: the same observation,
     reward 0, until rlhp's fixed horizon. The return is the env's own episodic return, and
     nothing is earned by ending early or by ending again (MiniGrid pays each arrival at the
-    goal; stepping on after it would let an agent pay itself again and again)."""
+    goal; stepping on after it would let an agent pay itself again and again).
+
+    A Dict observation gets an ``ended`` part (Discrete(2)): 1 from the step that ended the
+    episode on. Without it the absorbing state can look like one before the end (MiniGrid's view
+    does not show the goal square the agent stands on), and neither the policy nor r̂ could tell
+    them apart; a person watching the clip sees the agent on the goal."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         self._last: tuple[Any, dict[str, Any]] | None = None
+        space = env.observation_space
+        self._flag = isinstance(space, gym.spaces.Dict)
+        if self._flag:
+            assert isinstance(space, gym.spaces.Dict)
+            self.observation_space = gym.spaces.Dict({**space.spaces, "ended": gym.spaces.Discrete(2)})
+
+    def _marked(self, obs: Any, ended: bool) -> Any:
+        return {**obs, "ended": int(ended)} if self._flag else obs
 
     def reset(self, **kwargs: Any):
         self._last = None
-        return self.env.reset(**kwargs)
+        obs, info = self.env.reset(**kwargs)
+        return self._marked(obs, False), info
 
     def step(self, action: Any):
         if self._last is not None:
             obs, info = self._last
             return obs, 0.0, True, False, dict(info)
         obs, reward, terminated, truncated, info = self.env.step(action)
+        obs = self._marked(obs, bool(terminated))
         if terminated:
             self._last = (obs, dict(info))
         return obs, reward, terminated, False, info
