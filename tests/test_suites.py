@@ -85,8 +85,10 @@ def test_minigrid_stays_at_its_goal_and_its_teacher_sees_the_progress():
     infos = _scripted(env, [forward, forward, right, forward])  # (3, 1), then down to (3, 2)
     progress = [i["label_reward"] for i in infos]
     assert progress[0] < progress[1] and progress[1] == progress[2] < progress[3], progress
+    assert env.step(u.actions.done)[0]["ended"] == 0
     obs, reward, terminated, truncated, info = env.step(forward)  # onto the goal
     assert reward > 0 and not terminated and info["label_reward"] == 3.0
+    assert obs["ended"] == 1, "the absorbing end is visible in the observation"
     after = [env.step(a) for a in (u.actions.left, forward, forward)]
     assert all(r == 0.0 for _, r, *_ in after), "nothing more is earned at the goal"
     assert all(i["label_reward"] == 3.0 for *_, i in after)
