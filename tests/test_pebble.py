@@ -242,8 +242,8 @@ def test_the_return_scale_learnt_in_pretraining_is_not_kept_for_r_hat(tmp_path):
 @pytest.mark.slow
 def test_a_pebble_sac_run_ends_with_every_stored_transition_on_the_final_reward(tmp_path):
     cfg = TrainConfig.for_env(
-        "Pendulum-v1", method="pebble", steps=3_000, labels=20, pretrain_steps=1_000,
-        learning_starts=200, round_every=1_000, segment_steps=25, sync=True, progress=False,
+        "Pendulum-v1", method="pebble", steps=2_000, labels=20, pretrain_steps=800,
+        learning_starts=200, round_every=500, segment_steps=25, sync=True, progress=False,
         tensorboard=False, eval_every=100_000, final_eval_episodes=1, run_dir=str(tmp_path / "r"),
     )  # fmt: skip
     cfg.fit.pretrain_epochs = 5
@@ -252,7 +252,7 @@ def test_a_pebble_sac_run_ends_with_every_stored_transition_on_the_final_reward(
     assert run.consumer.relabels >= 2 and len(run.consumer.seconds) == run.consumer.relabels
     buf = run.agent.replay_buffer
     n, envs = buf.pos, buf.n_envs
-    assert n * envs >= 2_900  # pre-training's transitions are in the buffer too
+    assert n * envs >= 1_900  # pre-training's transitions are in the buffer too
     obs = buf.observations[:n].reshape(n * envs, -1)
     actions = buf.actions[:n].reshape(n * envs, -1) * 2.0  # Pendulum's torque is in [-2, 2]
     expected = run.model.predict(obs, actions).reshape(n, envs)

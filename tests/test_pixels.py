@@ -435,9 +435,9 @@ def test_short_minatar_run_learns_a_reward_that_beats_chance(tmp_path: Path) -> 
     # Few, short fits (a CNN fit step is the cost here), on the run's real segments.
     fit = RewardFitConfig(batch_size=16, max_steps_per_fit=15, pretrain_epochs=40)
     cfg = TrainConfig.for_env(
-        MINATAR, steps=16_000, labels=120, initial_labels=60, run_dir=str(tmp_path / "run"),
+        MINATAR, steps=8_000, labels=120, initial_labels=60, run_dir=str(tmp_path / "run"),
         sync=True, progress=False, tensorboard=False, eval_every=100_000, final_eval_episodes=2,
-        round_every=4_000, fit=fit,
+        round_every=2_000, fit=fit,
     )  # fmt: skip
     summary = train(cfg)
     assert summary["labels_used"] == 120

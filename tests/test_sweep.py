@@ -16,7 +16,12 @@ from rlhp.experiments.archive import KEPT_FILES, archive
 from rlhp.experiments.report import make_report
 from rlhp.experiments.sweep import Cell, load_spec, parse_spec, run_cell, run_sweep
 
-TINY_ARGS = {"sync": True, "eval-every": 1000}
+TINY_ARGS = {"sync": True, "eval-every": 250}
+# The sweep tests check the sweep's mechanics (resume, failed cells, Ray), not learning: a cell is
+# Reacher-v5 (50-step episodes, so evaluations are cheap) for one PPO rollout.
+TINY_ENV, TINY_STEPS = "Reacher-v5", 500
+# The reports here check what the sweep leaves behind, not the bootstrap (tests/test_report.py).
+REPS = 200
 
 
 def tiny_spec(envs: dict, variants: list | None = None) -> dict:
@@ -191,13 +196,13 @@ def test_shipped_specs_parse() -> None:
 @pytest.mark.slow
 def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) -> None:
     spec = parse_spec(
-        tiny_spec({"InvertedPendulum-v5": {"steps": 2000}, "NoSuchEnv-v0": {"steps": 2000}})
+        tiny_spec({TINY_ENV: {"steps": TINY_STEPS}, "NoSuchEnv-v0": {"steps": TINY_STEPS}})
     )
     result = run_sweep(spec, tmp_path, workers=2, progress=False)
     by_env = {(o.cell.env_id, o.cell.variant): o for o in result.outcomes}
     assert len(by_env) == 4
     for variant in ("true", "full"):
-        ok = by_env["InvertedPendulum-v5", variant]
+        ok = by_env[TINY_ENV, variant]
         assert ok.status == "finished", ok.stderr_tail
         assert (Path(ok.run_dir) / "summary.json").exists()
         assert json.loads((Path(ok.run_dir) / "cell.json").read_text())["variant"] == variant
@@ -212,13 +217,13 @@ def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) ->
 
     summaries = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("summary.json")}
     spec_file = tmp_path / "spec.yaml"
-    spec_file.write_text(json.dumps(tiny_spec({"InvertedPendulum-v5": {"steps": 2000}})))
+    spec_file.write_text(json.dumps(tiny_spec({TINY_ENV: {"steps": TINY_STEPS}})))
     # The CLI re-run skips both finished cells and leaves their run directories untouched.
     assert main(["sweep", str(spec_file), "--out", str(tmp_path), "--no-progress"]) == 0
     assert "0 finished, 2 skipped" in capsys.readouterr().out
     assert {p: p.stat().st_mtime_ns for p in tmp_path.rglob("summary.json")} == summaries
 
-    report = make_report([tmp_path], tmp_path / "report")
+    report = make_report([tmp_path], tmp_path / "report", reps=REPS)
     assert all(p.stat().st_size > 1000 for p in report.figures)
     variants = {r["variant"]: r for r in report.rows}
     assert set(variants) == {"true", "full"}
@@ -230,10 +235,10 @@ def test_local_sweep_resumes_and_reports_failed_cells(tmp_path: Path, capsys) ->
     assert main(["archive", str(tmp_path), "--to", str(kept)]) == 0
     assert "2 run(s) written" in capsys.readouterr().out
     files = sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file())
-    cells = ["InvertedPendulum-v5/labels20-full-s0", "InvertedPendulum-v5/true-s0"]
+    cells = [f"{TINY_ENV}/labels20-full-s0", f"{TINY_ENV}/true-s0"]
     assert files == [f"{c}/{n}" for c in cells for n in sorted(KEPT_FILES)]
     assert sum(p.stat().st_size for p in kept.rglob("*") if p.is_file()) < 50_000
-    again = make_report([kept], tmp_path / "report-kept")
+    again = make_report([kept], tmp_path / "report-kept", reps=REPS)
     assert [r["normalised_score_mean"] for r in again.rows] == [
         r["normalised_score_mean"] for r in report.rows
     ]
@@ -264,7 +269,7 @@ def test_sweep_cli_dry_run_and_failure_exit_code(tmp_path: Path, capsys) -> None
 def test_cell_file_is_written_before_the_run_starts(tmp_path: Path) -> None:
     # A run that outlives its sweep (killed to free a core) must still be classed by its
     # variant, so cell.json is there while the run is going, not only once it ends.
-    cell = Cell("InvertedPendulum-v5", "full", 20, 0, 3000, ("--sync", "--eval-every", "1000"))
+    cell = Cell(TINY_ENV, "full", 20, 0, TINY_STEPS, ("--sync", "--eval-every", "250"))
     run_dir = cell.run_dir(tmp_path)
     with ThreadPoolExecutor(1) as pool:
         future = pool.submit(run_cell, cell, str(tmp_path))
@@ -292,12 +297,12 @@ def test_sweep_on_local_ray_instance(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        spec = parse_spec(tiny_spec({"InvertedPendulum-v5": {"steps": 2000}}))
+        spec = parse_spec(tiny_spec({TINY_ENV: {"steps": TINY_STEPS}}))
         result = run_sweep(spec, tmp_path, ray_address="auto", progress=False)
     finally:
         ray.shutdown()
     assert [o.status for o in result.outcomes] == ["finished", "finished"], [
         o.stderr_tail for o in result.outcomes
     ]
-    report = make_report([tmp_path], tmp_path / "report")
-    assert report.table_md.read_text().count("InvertedPendulum-v5") == 2
+    report = make_report([tmp_path], tmp_path / "report", reps=REPS)
+    assert report.table_md.read_text().count(TINY_ENV) == 2

@@ -280,6 +280,7 @@ def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
          "--labels", "300", "--run-dir", str(run_dir), "--no-progress"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
+    watch = None
     try:
         deadline = time.time() + 240
         store = None
@@ -287,6 +288,17 @@ def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
             assert proc.poll() is None, "the run ended early"
             if store is None and (run_dir / "rlhp.sqlite").exists():
                 store = Store(run_dir, create=False)
+            if watch is None and store is not None:
+                code, _, _ = run_main(capsys, "status", str(run_dir), "--json")
+                if code == 0:
+                    # `status --watch` of the live run, started as soon as the run has a status:
+                    # its start-up overlaps the wait for the first label (read further down).
+                    # SIGINT as a terminal's.
+                    watch = subprocess.Popen(
+                        [sys.executable, "-m", "rlhp.cli", "status", str(run_dir), "--watch"],
+                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                    )  # fmt: skip
             if store is not None and store.count_labels() > 0:
                 break
             time.sleep(0.5)
@@ -307,12 +319,7 @@ def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
         assert status["labels_asked"] >= status["labels_given"]
         assert 0 < status["env_steps"] < 200_000 and status["mode"] == "async"
 
-        watch = subprocess.Popen(
-            [sys.executable, "-m", "rlhp.cli", "status", str(run_dir), "--watch"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as a terminal's
-        )  # fmt: skip
-        assert watch.stdout is not None
+        assert watch is not None and watch.stdout is not None
         refreshes = 0
         for line in watch.stdout:  # until it has shown the run twice
             refreshes += line.startswith("env steps")
@@ -323,6 +330,9 @@ def test_status_of_a_live_run_shows_its_label_count(tmp_path, capsys):
         assert refreshes == 2 and watch.returncode == 0, err
         store.close()
     finally:
+        if watch is not None and watch.poll() is None:
+            watch.kill()
+            watch.wait(30)
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)
 
