@@ -23,6 +23,7 @@ from rlhp.feedback.goals import CloserToGoal
 from rlhp.reward import CompositeEncoder, EnsembleMultiInput, PreferenceData, make_reward_model
 from rlhp.reward.config import RewardFitConfig
 from rlhp.store import Store
+from rlhp.store.transfer import IMPORTED_KEY
 
 DICT_ENV = f"user_envs:{user_envs.DICT_ENV_ID}"
 
@@ -268,3 +269,48 @@ def test_the_goal_teacher_prefers_the_clip_that_stays_closer_and_cannot_tell_a_c
     assert teacher(near, far) > 0 > teacher(far, near)
     almost = _goal_segment(layout, [0.105, 0.055, 0.025])
     assert teacher(near, almost) == 0.0
+
+
+def test_sacs_buffer_of_channels_first_pictures_is_read_back_in_the_envs_layout():
+    from stable_baselines3.common.buffers import DictReplayBuffer
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rlhp.envs.observations import pictures_first
+    from rlhp.loop.consumers import buffered_steps
+
+    venv = pictures_first(DummyVecEnv([get_preset(DICT_ENV).make_env]))
+    raw = venv.venv.observation_space  # the env's: the picture channels last
+    layout = ObsLayout.of(raw)
+    assert venv.observation_space["view"].shape == (3, user_envs.VIEW, user_envs.VIEW)
+    buf = DictReplayBuffer(8, venv.observation_space, venv.action_space, n_envs=1)
+    seen = []
+    obs = venv.reset()
+    for _ in range(5):
+        action = np.array([venv.action_space.sample()])
+        new, reward, done, _ = venv.step(action)
+        seen.append({k: np.moveaxis(v, 1, -1) if k == "view" else v.copy() for k, v in obs.items()})
+        buf.add(dict(obs), dict(new), action, reward, done, [{}])  # (it reshapes their "near")
+        obs = new
+    rows, _ = buffered_steps(buf, layout)
+    want = np.concatenate([layout.flatten(o) for o in seen])
+    np.testing.assert_array_equal(rows, want)
+
+
+def test_a_run_on_rows_of_another_layout_is_refused_before_anything_is_written(
+    tmp_path: Path, capsys
+):
+    run = tmp_path / "seeded"
+    with Store(run) as store:  # as `rlhp import` leaves it, from another layout's export
+        store.set_meta("env_id", DICT_ENV)
+        store.set_meta(IMPORTED_KEY, {"file": "old.zip", "env_id": DICT_ENV})
+        store.set_meta(LAYOUT_KEY, [{"key": "observation", "shape": [2], "kind": "vector", "n": 0}])
+    before = sorted(p.name for p in run.iterdir())
+    code = main(["train", "--env", DICT_ENV, "--steps", "500", "--run-dir", str(run)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "laid out as" in err[0]
+    assert sorted(p.name for p in run.iterdir()) == before
+    (tmp_path / "d.npz").write_bytes(b"")  # refused before it is read
+    code = main(["train", "--env", DICT_ENV, "--demos", str(tmp_path / "d.npz"),
+                 "--run-dir", str(tmp_path / "other")])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and "Box observations only" in err[-1]

@@ -9,10 +9,13 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
 
+from rlhp.agents.factory import make_agent
 from rlhp.cli import main
 from rlhp.core.errors import RlhpError
 from rlhp.core.layout import ObsLayout
+from rlhp.envs.observations import pictures_first
 from rlhp.envs.presets import PRESETS, get_preset
 from rlhp.envs.suites import METAWORLD_TASKS
 from rlhp.envs.wrappers import physics_state, set_physics_state
@@ -66,6 +69,34 @@ def test_a_suite_env_builds_with_the_fixed_horizon_and_replays_its_clips(env_id)
     rows = layout.flatten({k: np.asarray(v)[None] for k, v in obs.items()}) if layout else obs[None]
     assert rows.shape == (1, width)
     assert np.isfinite(model.predict(rows, np.asarray(env.action_space.sample())[None])).all()
+    # The agent of the preset's algorithm builds on it and acts.
+    algo = preset.run_defaults.get("algo", "ppo")
+    venv = pictures_first(DummyVecEnv([preset.make_env]))
+    agent = make_agent(algo, venv, preset, seed=0)
+    action = agent.predict(venv.reset())[0]
+    assert env.action_space.contains(np.asarray(action[0], dtype=env.action_space.dtype))
+
+
+def test_a_minigrid_clip_on_the_page_is_the_envs_own_render(tmp_path):
+    from rlhp.core.segments import Segment
+    from rlhp.web.clips import ClipRenderer
+
+    env = get_preset("MiniGrid-DoorKey-5x5-v0").make_env()
+    env.reset(seed=0)
+    layout = ObsLayout.of(env.observation_space)
+    rows, states = [], []
+    for _ in range(6):
+        obs, _, _, _, info = env.step(env.action_space.sample())
+        rows.append(layout.flatten(obs))
+        states.append(info["render_state"])
+    segment = Segment(np.stack(rows), np.zeros(6, np.int64), np.zeros(6, np.float32),
+                      np.stack(states), env_step=0, id=1)  # fmt: skip
+    renderer = ClipRenderer(tmp_path, "MiniGrid-DoorKey-5x5-v0", size=64)
+    try:
+        clip = renderer.clip(segment)
+    finally:
+        renderer.close()
+    assert clip.kind == "render" and clip.frames == 6
 
 
 def _scripted(env, actions):

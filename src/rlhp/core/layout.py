@@ -8,6 +8,7 @@ flat ``Dict`` a layout describes.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +20,8 @@ from rlhp.core.errors import RlhpError
 KINDS = ("vector", "image", "discrete")
 # The store's meta key (and the export manifest's) that holds a composite run's layout.
 LAYOUT_KEY = "obs_layout"
+# The most numbers a layout read from a file may put in one step's row (4M).
+MAX_ROW = 1 << 22
 
 
 def _gym() -> Any:
@@ -33,15 +36,13 @@ def _numeric() -> tuple[type, ...]:
 
 
 def is_pixels(space: Any) -> bool:
-    """A picture: a 3-D uint8 Box of 0..255 with 1, 3 or 4 channels first or last (what SB3's
-    ``MultiInputPolicy`` gives its CNN)."""
+    """A picture: a 3-D uint8 Box of 0..255, the parts SB3's ``MultiInputPolicy`` gives a CNN
+    (its ``is_image_space``), so that r̂, ``VecNormalize`` and the policy agree on them."""
     if not (
         isinstance(space, _gym().spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 3
     ):
         return False
-    if not (np.all(space.low == 0) and np.all(space.high == 255)):
-        return False
-    return space.shape[0] in (1, 3, 4) or space.shape[-1] in (1, 3, 4)
+    return bool(np.all(space.low == 0) and np.all(space.high == 255))
 
 
 @dataclass(frozen=True)
@@ -58,13 +59,12 @@ class Part:
     @property
     def width(self) -> int:
         """Numbers the part takes in a flat row."""
-        return 1 if self.kind == "discrete" else int(np.prod(self.shape, dtype=np.int64))
+        return 1 if self.kind == "discrete" else math.prod(self.shape)
 
     @property
     def channels_last(self) -> bool:
-        return (
-            self.kind == "image" and self.shape[-1] in (1, 3, 4) and self.shape[0] not in (1, 3, 4)
-        )
+        """SB3's rule (``is_image_space_channels_first``): the channels are the smallest axis."""
+        return self.kind == "image" and int(np.argmin(self.shape)) != 0
 
     @property
     def frame_shape(self) -> tuple[int, int, int]:
@@ -120,7 +120,9 @@ class ObsLayout:
         for p in self.parts:
             a = np.asarray(obs[p.key])
             here = a.shape[: a.ndim - len(p.shape)]
-            lead = here if lead is None else lead
+            if a.shape[len(here) :] != p.shape or (lead is not None and here != lead):
+                raise ValueError(f"part {p.key!r} has shape {a.shape}, not (..., {p.shape})")
+            lead = here
             columns.append(a.reshape(*here, p.width).astype(np.float32, copy=False))
         return np.concatenate(columns, axis=-1)
 
@@ -163,8 +165,15 @@ class ObsLayout:
                 )
             ):
                 raise ValueError(f"part {key!r}: shape must be a list of up to 4 positive sizes")
-            if kind not in KINDS or not isinstance(n, int) or isinstance(n, bool) or n < 0:
+            if (
+                kind not in KINDS
+                or not isinstance(n, int)
+                or isinstance(n, bool)
+                or not 0 <= n <= 1 << 16
+            ):
                 raise ValueError(f"part {key!r}: kind must be one of {KINDS} and n a count")
+            if math.prod(shape) > MAX_ROW:
+                raise ValueError(f"part {key!r}: more than {MAX_ROW:,} numbers a step")
             if kind == "discrete" and (shape or n < 1):
                 raise ValueError(f"part {key!r}: a discrete part has no shape and n ≥ 1")
             if kind == "image" and len(shape) != 3:
@@ -173,8 +182,8 @@ class ObsLayout:
         if len({p.key for p in parts}) != len(parts):
             raise ValueError("an observation layout names each part once")
         layout = cls(parts)
-        if layout.size > 1 << 22:
-            raise ValueError("an observation layout of more than 4M numbers a step")
+        if layout.size > MAX_ROW:
+            raise ValueError(f"an observation layout of more than {MAX_ROW:,} numbers a step")
         return layout
 
     def __eq__(self, other: object) -> bool:

@@ -36,11 +36,21 @@ def is_composite(space: gym.Space) -> bool:
     return isinstance(space, (gym.spaces.Dict, gym.spaces.Tuple))
 
 
+def _scalar(space: gym.Space) -> bool:
+    """A Box of shape ``()`` (DeepMind Control's walker height): SB3's policies flatten each
+    part from its second axis on, and a batch of scalars has none; such parts become ``(1,)``."""
+    return isinstance(space, gym.spaces.Box) and space.shape == ()
+
+
 def _leaves(space: gym.Space, prefix: str) -> list[tuple[str, gym.Space]]:
     if isinstance(space, gym.spaces.Dict):
         items = list(space.spaces.items())
     elif isinstance(space, gym.spaces.Tuple):
         items = [(str(i), s) for i, s in enumerate(space.spaces)]
+    elif _scalar(space):
+        assert isinstance(space, gym.spaces.Box)
+        low, high = space.low.reshape(1), space.high.reshape(1)
+        return [(prefix, gym.spaces.Box(low, high, (1,), space.dtype))]
     else:
         return [(prefix, space)] if isinstance(space, _NUMERIC) else []
     out: list[tuple[str, gym.Space]] = []
@@ -56,6 +66,8 @@ def _leaf_values(obs: Any, space: gym.Space, prefix: str, out: dict[str, Any]) -
     elif isinstance(space, gym.spaces.Tuple):
         for i, sub in enumerate(space.spaces):
             _leaf_values(obs[i], sub, f"{prefix}/{i}" if prefix else str(i), out)
+    elif _scalar(space):
+        out[prefix] = np.asarray(obs).reshape(*np.shape(obs), 1)
     elif isinstance(space, _NUMERIC):
         out[prefix] = obs
 
@@ -113,7 +125,7 @@ def composite_obs(env: gym.Env) -> gym.Env:
     if not is_composite(space):
         return env
     if isinstance(space, gym.spaces.Dict) and all(
-        isinstance(s, _NUMERIC) and "/" not in k for k, s in space.spaces.items()
+        isinstance(s, _NUMERIC) and not _scalar(s) and "/" not in k for k, s in space.spaces.items()
     ):
         return env
     return CompositeObs(env)

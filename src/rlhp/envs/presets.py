@@ -727,6 +727,7 @@ def _fetch(env_id: str, instructions: str) -> EnvPreset:
 
 
 def _metaworld(task: str) -> EnvPreset:
+    what = task.removesuffix("-v3").replace("-", " ")
     return EnvPreset(
         env_id=f"rlhp/MetaWorld-{task}",
         horizon=500,  # Meta-World's own episode
@@ -734,7 +735,7 @@ def _metaworld(task: str) -> EnvPreset:
         label_rate_c=5e5,
         n_envs=1,
         normalize=False,
-        instructions=f"Select the clip in which the robot arm gets closer to completing the task ({task.removesuffix('-v3').replace('-', ' ')}).",
+        instructions=f"Select the clip in which the robot arm gets closer to doing the task ({what}).",
         algo_kwargs={"sac": dict(_PEBBLE_SAC)},
         register=register_metaworld,
         wrap=metaworld_wrappers,

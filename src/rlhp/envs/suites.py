@@ -76,7 +76,9 @@ class Absorbing(gym.Wrapper):
         self._flag = isinstance(space, gym.spaces.Dict)
         if self._flag:
             assert isinstance(space, gym.spaces.Dict)
-            self.observation_space = gym.spaces.Dict({**space.spaces, "ended": gym.spaces.Discrete(2)})
+            self.observation_space = gym.spaces.Dict(
+                {**space.spaces, "ended": gym.spaces.Discrete(2)}
+            )
 
     def _marked(self, obs: Any, ended: bool) -> Any:
         return {**obs, "ended": int(ended)} if self._flag else obs
@@ -200,8 +202,9 @@ def register_minigrid() -> None:
 def _mujoco_enum_fix() -> None:
     """MuJoCo 4's ``mjtJoint`` enums compare unequal to the ``numpy.int32`` joint types of
     ``model.jnt_type`` when the enum is on the left (``type in (HINGE, SLIDE)``), and
-    Gymnasium-Robotics 1.4.2 (the newest) sets a joint's position only after such a test: every Fetch env fails to build (an ``AssertionError``). Its
-    joint helpers are given the joint types as plain ints; nothing else of MuJoCo changes."""
+    Gymnasium-Robotics 1.4.2 (the newest) sets a joint's position only after such a test:
+    every Fetch env fails to build (an ``AssertionError``). Its joint helpers are given the
+    joint types as plain ints; nothing else of MuJoCo changes."""
     utils: Any = importlib.import_module("gymnasium_robotics.utils.mujoco_utils")
     real = utils.mujoco
     if isinstance(real, SimpleNamespace) or np.int32(3) in (real.mjtJoint.mjJNT_HINGE,):

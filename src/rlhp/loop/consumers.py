@@ -82,7 +82,9 @@ def relabel_buffer(agent: OffPolicyAlgorithm, model: RewardModel) -> int:
     """Recompute the rewards of every transition in ``agent``'s replay buffer; returns how many."""
     buf = agent.replay_buffer
     assert buf is not None, "the agent has no replay buffer"
-    flat_obs, flat_act = buffered_steps(buf)
+    flat_obs, flat_act = buffered_steps(
+        buf, getattr(getattr(model, "encoder", None), "layout", None)
+    )
     if len(flat_obs) == 0:
         return 0
     rewards = np.empty(len(flat_obs), dtype=np.float32)
@@ -94,7 +96,9 @@ def relabel_buffer(agent: OffPolicyAlgorithm, model: RewardModel) -> int:
     return len(rewards)
 
 
-def buffered_steps(buf: ReplayBuffer) -> tuple[np.ndarray, np.ndarray]:
+def buffered_steps(
+    buf: ReplayBuffer, layout: ObsLayout | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Every transition a replay buffer holds, as r̂ takes them: ``(n · n_envs, ...)``
     observations and actions, in the order of ``buf.rewards[:n].reshape(-1)``.
 
@@ -104,13 +108,19 @@ def buffered_steps(buf: ReplayBuffer) -> tuple[np.ndarray, np.ndarray]:
     """
     n = buf.buffer_size if buf.full else buf.pos
     held: Any = buf.observations
-    layout = ObsLayout.of(buf.observation_space)
-    if layout is not None:  # a DictReplayBuffer: its parts as the flat rows r̂ reads
-        # SB3 keeps a Discrete part as shape (1,), the layout as its index alone.
-        discrete = {p.key for p in layout.parts if p.kind == "discrete"}
-        obs = layout.flatten(
-            {key: part[:n, ..., 0] if key in discrete else part[:n] for key, part in held.items()}
-        )
+    layout = layout or ObsLayout.of(buf.observation_space)
+    if isinstance(held, dict) and layout is not None:
+        # A DictReplayBuffer: its parts as the flat rows r̂ reads (``layout``, r̂'s: the env's).
+        # SB3 keeps a Discrete part as shape (1,), and pictures channels first.
+        parts = {}
+        for p in layout.parts:
+            part = held[p.key][:n]
+            if p.kind == "discrete":
+                part = part[..., 0]
+            elif p.channels_last and part.shape[-3:] != p.shape:
+                part = np.moveaxis(part, -3, -1)
+            parts[p.key] = part
+        obs = layout.flatten(parts)
     else:
         obs = held[:n]  # (n, n_envs, *obs_shape)
     actions = buf.actions[:n]

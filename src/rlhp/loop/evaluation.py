@@ -66,9 +66,10 @@ def _play(
         returns += playing * np.array([info["true_reward"] for info in infos])
         for i, info in enumerate(infos):
             for key in SUCCESS_KEYS:
-                if key in info:
+                value = info.get(key)
+                if isinstance(value, (bool, int, float, np.bool_, np.number)):
                     told = True
-                    succeeded[i] |= bool(playing[i] and float(info[key]) >= 1.0)
+                    succeeded[i] |= bool(playing[i] and float(value) >= 1.0)
         playing &= ~np.array([bool(info.get("game_over")) for info in infos])
         if dones.all() or not playing.any():
             break

@@ -13,6 +13,7 @@ from rlhp.agents.exploration import check_obs_size
 from rlhp.agents.factory import check_action_space, resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
+from rlhp.core.layout import LAYOUT_KEY, ObsLayout
 from rlhp.envs.presets import EnvPreset
 from rlhp.feedback.demos import Demos
 from rlhp.feedback.teachers import Crowd, Teacher
@@ -43,6 +44,26 @@ def _absolute_teacher(spec: str) -> str:
     if len(parts) == 3 and parts[0] == "python" and parts[1].endswith(".py"):
         parts[1] = str(Path(parts[1]).expanduser().resolve())
     return ":".join(parts)
+
+
+def _check_layout(rundir: RunDir, space: gym.Space, env_id: str) -> None:
+    """A store that holds segments of composite observations (a resumed run, or labels
+    imported from an export) must hold them in this env's layout: rows of another layout
+    would be read as if they were this one's."""
+    if not rundir.db.exists():
+        return
+    with Store(rundir.root, create=False) as store:
+        stored = store.get_meta(LAYOUT_KEY)
+    mine = ObsLayout.of(space)
+    try:
+        theirs = ObsLayout.from_json(stored) if stored is not None else None
+    except ValueError as exc:
+        raise RlhpError(f"{rundir.db}: its {LAYOUT_KEY} does not read ({exc})") from None
+    if theirs is not None and theirs != mine:
+        raise RlhpError(
+            f"{rundir.root}'s segments hold observations laid out as {theirs}; {env_id}'s are "
+            f"{mine if mine is not None else 'one array'}"
+        )
 
 
 def plan_run(cfg: TrainConfig, resume: bool = False, trust: bool = False) -> Plan:
@@ -109,6 +130,10 @@ def plan_run(cfg: TrainConfig, resume: bool = False, trust: bool = False) -> Pla
                 raise RlhpError(str(exc)) from None
         if cfg.pretrain_steps:
             check_obs_size(obs_size(env.observation_space))  # no pixels
+        _check_layout(rundir, env.observation_space, cfg.env_id)
+        if cfg.demos and isinstance(env.observation_space, gym.spaces.Dict):
+            raise RlhpError(f"--demos: demonstrations are read for Box observations only; "
+                            f"{cfg.env_id}'s are a Dict")  # fmt: skip
         if cfg.demos:
             demos = Demos.open(cfg.demos)
             if demos.env_id != cfg.env_id:

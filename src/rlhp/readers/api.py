@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from rlhp.agents.factory import make_agent
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
-from rlhp.envs.observations import Rows, one_batch
+from rlhp.envs.observations import Rows
 from rlhp.envs.presets import EnvPreset
 from rlhp.loop.checkpoints import Checkpoints, RunState
 from rlhp.reward import RewardModel, make_reward_model
@@ -299,7 +299,7 @@ class LearnedReward(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
         info.setdefault("true_reward", float(reward))
-        batch = (self._rows(one_batch(self._obs)), np.asarray(action)[None])
+        batch = (self._rows(self._obs)[None], np.asarray(action)[None])
         r_hat = float(self.reward_model.predict(*batch)[0])
         if not math.isfinite(r_hat):  # as the run's wrapper does: 0, never a NaN to the agent
             if self.nonfinite_rewards == 0:

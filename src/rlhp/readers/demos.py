@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
+from rlhp.core.errors import RlhpError
 from rlhp.feedback.demos import Demos, Episode
 from rlhp.readers.api import load
 
@@ -17,6 +19,10 @@ def record_demos(run_dir: str | Path, episodes: int, seed: int, trust: bool = Fa
     """
     loaded = load(run_dir, trust=trust)
     env = loaded.preset.make_env()
+    if isinstance(env.observation_space, gym.spaces.Dict):
+        env.close()
+        raise RlhpError(f"rlhp demos: demonstrations are kept for Box observations only; "
+                        f"{loaded.config.env_id}'s are a Dict")  # fmt: skip
     out = []
     try:
         for k in range(episodes):

@@ -46,8 +46,8 @@ def make_reward_model(
     convolution for frames too small for four); every other space the paper's MuJoCo MLP (A.1)
     on flat ``obs ‖ action`` features. Composite observations (a ``Dict`` of parts, kept as flat
     rows: :mod:`rlhp.envs.observations`) get the MLP on their parts, one-hot where discrete, and a
-    CNN per picture among them (:class:`EnsembleMultiInput`). ``cfg.inputs`` overrides whether the action is an input
-    (for frames, as constant planes: :class:`FrameEncoder`).
+    CNN per picture among them (:class:`EnsembleMultiInput`). ``cfg.inputs`` overrides whether
+    the action is an input (for frames, as constant planes: :class:`FrameEncoder`).
 
     Raises:
         TypeError: a space the reward networks cannot take.

@@ -396,7 +396,9 @@ class ClipRenderer:
         )
         try:
             env = sized.make_env(render_mode="rgb_array")
-        except TypeError:  # classic control draws at its own size: frames are scaled instead
+        except (TypeError, AssertionError, ValueError):
+            # Classic control draws at its own size, MiniGrid reads width and height as the
+            # grid's: frames are scaled instead.
             env = preset.make_env(render_mode="rgb_array")
         env.reset(seed=0)
         # MuJoCo and Pendulum have dt; CartPole calls its time step tau.
