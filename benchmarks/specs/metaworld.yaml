@@ -3,9 +3,9 @@
 # true reward at the same steps, 3 seeds, scored by the env's own success test (rlhp evaluate's
 # success rate) beside the return.
 # The budget is what a 2-core laptop gives in one sitting beside other work: 30k env steps
-# (60 episodes of 500 steps; SAC runs ~65 steps/s on a free core) and 500 labels. PEBBLE's paper
-# trains button-press for 1M steps with up to 20,000 labels (Lee et al. 2021, Fig. 4); B-Pref
-# reports it at 1M steps too.
+# (60 episodes of 500 steps; SAC runs ~65 steps/s on a free core) and 500 labels. The papers'
+# Meta-World curves run to 1M env steps with thousands to tens of thousands of labels (PEBBLE,
+# Lee et al. 2021, Fig. 4): some 30 times the steps of this grid.
 # Expected before it ran (2026-12-24): at 30k steps SAC on the true reward presses the button in
 # some episodes but not most; PEBBLE spends its first 10k steps on pre-training and random
 # actions and has 20k steps of RL on r̂, so it is behind SAC, with overlapping spreads at 3 seeds.
