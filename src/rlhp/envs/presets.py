@@ -688,7 +688,7 @@ def _minigrid(env_id: str, horizon: int, instructions: str, **run: Any) -> EnvPr
         segment_steps=25,  # paper A.2: 25-step clips where no simulated time is defined
         label_rate_c=5e5,
         n_envs=8,
-        algo_normalize={"ppo": True, "a2c": True, "trpo": True, "sac": False},
+        algo_normalize=dict(_ZOO_MUJOCO_NORMALIZE),
         instructions=instructions,
         algo_kwargs={"ppo": dict(_MINIGRID_PPO)},
         register=register_minigrid,
@@ -707,7 +707,7 @@ def _fetch(env_id: str, instructions: str) -> EnvPreset:
         label_rate_c=5e5,
         n_envs=8,
         algo_n_envs={"sac": 1},
-        algo_normalize={"ppo": True, "a2c": True, "trpo": True, "sac": False},
+        algo_normalize=dict(_ZOO_MUJOCO_NORMALIZE),
         instructions=instructions,
         algo_kwargs={
             "ppo": {
@@ -749,7 +749,7 @@ def _dmc(env_id: str, instructions: str) -> EnvPreset:
         horizon=1000,  # DeepMind Control's own episode
         segment_steps=50,  # PEBBLE's segments on DMC
         n_envs=1,
-        algo_normalize={"ppo": True, "a2c": True, "trpo": True, "sac": False},
+        algo_normalize=dict(_ZOO_MUJOCO_NORMALIZE),
         instructions=instructions,
         algo_kwargs={"sac": dict(_PEBBLE_SAC)},
         register=register_dmc,

@@ -63,30 +63,23 @@ def make_reward_model(
         layout = ObsLayout.of(observation_space)
         if layout is not None:
             encoder = CompositeEncoder(layout, action_space, cfg.inputs != "obs")
-            if encoder.images:
-                net = EnsembleMultiInput(
-                    cfg.ensemble_size,
-                    encoder.flat_dim,
-                    encoder.frames,
-                    tuple(cfg.hidden),
-                    cfg.leaky_relu_slope,
-                    cfg.dropout,
-                )
-            else:
-                net = EnsembleMLP(
-                    cfg.ensemble_size,
-                    encoder.dim,
-                    tuple(cfg.hidden),
-                    cfg.leaky_relu_slope,
-                    cfg.dropout,
-                    cfg.output,
-                )
         elif is_image_space(observation_space):
             encoder = FrameEncoder(observation_space, action_space, cfg.inputs == "obs+action")
-            c, h, w = encoder.shape
-            net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)
         else:
             encoder = FeatureEncoder(observation_space, action_space, cfg.inputs != "obs")
+        if isinstance(encoder, FrameEncoder):
+            c, h, w = encoder.shape
+            net = EnsembleCNN(cfg.ensemble_size, (c, h, w), slope=cfg.leaky_relu_slope)
+        elif isinstance(encoder, CompositeEncoder) and encoder.images:
+            net = EnsembleMultiInput(
+                cfg.ensemble_size,
+                encoder.flat_dim,
+                encoder.frames,
+                tuple(cfg.hidden),
+                cfg.leaky_relu_slope,
+                cfg.dropout,
+            )
+        else:  # vectors, a composite's without pictures too
             net = EnsembleMLP(
                 cfg.ensemble_size,
                 encoder.dim,
