@@ -232,15 +232,18 @@ def test_reward_model_for_frames_is_the_cnn_on_observations_only() -> None:
 
 
 @pytest.mark.parametrize(
-    ("env_id", "inputs"), [(MINATAR, None), (MINATAR, "obs+action"), (PONG, None)]
+    ("env_id", "inputs", "pessimism"),
+    [(MINATAR, None, 0.0), (MINATAR, "obs+action", 0.0), (PONG, None, 0.0), (MINATAR, None, 1.5)],
 )
-def test_the_fused_cnn_gives_the_networks_own_r_hat(env_id: str, inputs: str | None) -> None:
+def test_the_fused_cnn_gives_the_networks_own_r_hat(
+    env_id: str, inputs: str | None, pessimism: float
+) -> None:
     # The per-step fast path folds batch norm, merges the members' first convolutions and the
     # output normalisation: the same r̂ as the members' own forward pass in eval mode.
     obs = np.stack([s[0] for s in play(env_id, 40)])
     env = PRESETS[env_id].make_env()
     actions = np.random.default_rng(0).integers(0, env.action_space.n, len(obs))  # type: ignore[attr-defined]
-    fit = RewardFitConfig(inputs=inputs)
+    fit = RewardFitConfig(inputs=inputs, pessimism=pessimism)
     model = make_reward_model(env.observation_space, env.action_space, fit, 0.3, seed=1)
     env.close()
     net = model.net  # type: ignore[attr-defined]

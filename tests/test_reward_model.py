@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from rlhp.core.errors import RlhpError
 from rlhp.core.segments import Segment
 from rlhp.reward import AdaptiveL2, PreferenceData, make_reward_model, preference_loss
 from rlhp.reward.config import RewardFitConfig
@@ -136,6 +137,33 @@ def test_fast_path_matches_the_networks_own_forward_pass():
     fast = model.predict(obs, act)
     np.testing.assert_allclose(fast, model.predict_torch(obs, act), rtol=1e-4, atol=1e-5)
     assert fast.std() > 0.5  # normalised to std 1 over these steps, not a constant
+
+
+@pytest.mark.parametrize("output", ["linear", "tanh"])
+def test_a_pessimistic_r_hat_is_the_members_mean_less_their_spread(output):
+    """With pessimism λ the agent's r̂ is mean − λ·std over the normalised members, on the fast
+    path as in torch, and it is lowest where the members disagree most."""
+    rng = np.random.default_rng(6)
+    segs = _segments(rng, 60)
+    pairs = [(segs[2 * q], segs[2 * q + 1], 1.0, q + 1) for q in range(30)]
+    plain, pessimist = _model(output=output), _model(output=output, pessimism=2.0)
+    obs = rng.normal(size=(64, 3)).astype(np.float32) * 3
+    act = rng.normal(size=(64, 1)).astype(np.float32)
+    for model in (plain, pessimist):
+        model.fit(PreferenceData.build(pairs, 0.3), epochs=3)
+        model.update_normalization(obs, act)
+    with torch.no_grad():
+        raw = plain._raw_steps(obs, act)
+        members = ((raw - plain.out_mean[:, None]) / plain.out_std[:, None]).numpy()
+    fast, slow = pessimist.predict(obs, act), pessimist.predict_torch(obs, act)
+    assert type(pessimist._fast).__name__ == "FusedMLP"
+    np.testing.assert_allclose(fast, slow, rtol=1e-4, atol=1e-5)
+    # Same seed, same fit: the pessimist's r̂ is the plain mean less 2 spreads.
+    spread = (plain.predict(obs, act) - fast) / 2.0
+    assert spread.min() > 0 and spread.std() > 0
+    np.testing.assert_allclose(spread, members.std(0), rtol=1e-4, atol=1e-5)
+    with pytest.raises(RlhpError, match="pessimism"):
+        RewardFitConfig(pessimism=-1.0).validate()
 
 
 def test_uint8_observations_reach_the_network_unchanged():

@@ -82,9 +82,22 @@ class RewardFitConfig:
         default_text="weighted",
     )
 
+    # The agent's r̂: the members' mean less this many of their standard deviations, so that a
+    # policy gains nothing from steps where the ensemble disagrees (0: the paper's mean).
+    pessimism: float = fixed(
+        0.0,
+        "the agent's r̂ is the ensemble's mean less this many of its members' standard "
+        "deviations (0: the mean, the paper's)",
+        flag="--reward-pessimism",
+        kind="float",
+        metavar="λ",
+    )
+
     def validate(self) -> None:
         """Raise RlhpError on settings that cannot work."""
         at_least("pretrain-epochs", self.pretrain_epochs, 1)
+        if not self.pessimism >= 0:
+            raise RlhpError(f"reward pessimism must be 0 or more, got {self.pessimism}")
         if self.micro_batch is not None and self.micro_batch < 1:
             raise RlhpError(f"micro_batch must be positive, got {self.micro_batch}")
         if self.inputs is not None and self.inputs not in REWARD_INPUTS:

@@ -263,12 +263,18 @@ class EnsembleRewardModel(_EnsembleState):
         return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Normalised ensemble-mean r̂; runs on every env step, through the network's NumPy
-        fast path where it has one (:class:`~rlhp.reward.nets.FusedMLP`)."""
+        """Normalised ensemble-mean r̂ (less ``cfg.pessimism`` × the members' spread); runs on
+        every env step, through the network's NumPy fast path where it has one
+        (:class:`~rlhp.reward.nets.FusedMLP`)."""
         fused = getattr(self.net, "fused", None)
         if self._fast is None and fused is not None:
             self._fast = fused(
-                self.in_mean, self.in_std, self.out_mean, self.out_std, self.reward_std
+                self.in_mean,
+                self.in_std,
+                self.out_mean,
+                self.out_std,
+                self.reward_std,
+                self.cfg.pessimism,
             )
         if self._fast is not None:
             return self._fast(self.encoder.numpy(obs, actions))
@@ -280,7 +286,10 @@ class EnsembleRewardModel(_EnsembleState):
         self.net.eval()
         raw = self._raw_steps(obs, actions)  # (k, B)
         norm = (raw - self.out_mean[:, None]) / self.out_std[:, None] * self.reward_std
-        return norm.mean(0).cpu().numpy().astype(np.float32)
+        r = norm.mean(0)
+        if self.cfg.pessimism > 0:
+            r = r - self.cfg.pessimism * norm.std(0, correction=0)
+        return r.cpu().numpy().astype(np.float32)
 
     def _changed(self) -> None:
         """Weights or normalisation changed: the fast path's copy is stale."""

@@ -23,7 +23,7 @@ class EnsembleNetwork(nn.Module, ABC):
     """What :class:`rlhp.reward.model.EnsembleRewardModel` needs of a network: ``k`` members,
     ``forward`` from features ``(k, B, d)`` or ``(B, d)`` to raw rewards ``(k, B)``, and the L2
     penalty of the weights. A network may also have ``fused(in_mean, in_std, out_mean, out_std,
-    reward_std)`` returning a NumPy function of features (the per-step fast path)."""
+    reward_std, pessimism)`` returning a NumPy function of features (the per-step fast path)."""
 
     k: int
 
@@ -90,9 +90,10 @@ class EnsembleMLP(EnsembleNetwork):
         out_mean: torch.Tensor,
         out_std: torch.Tensor,
         reward_std: float,
+        pessimism: float = 0.0,
     ) -> FusedMLP:
         """The normalised ensemble-mean r̂ as a NumPy function (see :class:`FusedMLP`)."""
-        return FusedMLP(self, in_mean, in_std, out_mean, out_std, reward_std)
+        return FusedMLP(self, in_mean, in_std, out_mean, out_std, reward_std, pessimism)
 
 
 class FusedMLP:
@@ -102,8 +103,9 @@ class FusedMLP:
     most of the cost. So the members are laid side by side: one matmul per layer for the whole
     ensemble (block-diagonal after the first), the input standardisation folded into the first
     layer and the output normalisation and the mean over members into the last. Folding is
-    done in float64, so it loses nothing; the layers are then float32. With a tanh output the
-    last layer stays one column per member, and the normalised mean comes after the tanh.
+    done in float64, so it loses nothing; the layers are then float32. With a tanh output, or a
+    pessimism λ > 0 (r̂ = the members' mean − λ × their standard deviation), the last layer stays
+    one column per member, and the mean (and spread) come after it.
     """
 
     def __init__(
@@ -114,10 +116,12 @@ class FusedMLP:
         out_mean: torch.Tensor,
         out_std: torch.Tensor,
         reward_std: float,
+        pessimism: float = 0.0,
     ) -> None:
         k = net.k
         self.slope = net.slope
         self.tanh = net.output == "tanh"
+        self.pessimism = pessimism
         ws = [w.detach().double().numpy() for w in net.weights]  # (k, d_in, d_out)
         bs = [b.detach().double().numpy()[:, 0, :] for b in net.biases]  # (k, d_out)
         m, s = in_mean.double().numpy(), in_std.double().numpy()
@@ -139,7 +143,14 @@ class FusedMLP:
         # Last layer: mean over members of (raw_j − mean_j) / std_j · reward_std.
         scale = reward_std / (k * os_)  # (k,)
         w_last, b_last = layers[-1]
-        if self.tanh:  # r̂ = tanh(raw) · scale − Σ mean_j · scale_j, after the last layer
+        if pessimism > 0:  # each member's normalised r̂, then their mean less λ spreads
+            member = reward_std / os_
+            if self.tanh:
+                self.out_scale = member.astype(np.float32)
+                self.out_offset = (-om * member).astype(np.float32)
+            else:
+                layers[-1] = (w_last * member[None, :], (b_last - om) * member)
+        elif self.tanh:  # r̂ = tanh(raw) · scale − Σ mean_j · scale_j, after the last layer
             self.out_scale = scale.astype(np.float32)
             self.out_offset = np.float32(-(om * scale).sum())
         else:
@@ -157,6 +168,9 @@ class FusedMLP:
             x = x @ w + b
             if i < last:
                 x = np.maximum(x, slope * x) if 0 <= slope <= 1 else np.where(x > 0, x, slope * x)
+        if self.pessimism > 0:
+            members = np.tanh(x) * self.out_scale + self.out_offset if self.tanh else x
+            return (members.mean(1) - self.pessimism * members.std(1)).astype(np.float32)
         if self.tanh:
             return (np.tanh(x) @ self.out_scale + self.out_offset).astype(np.float32)
         return x[:, 0].astype(np.float32)
@@ -268,9 +282,10 @@ class EnsembleCNN(EnsembleNetwork):
         out_mean: torch.Tensor,
         out_std: torch.Tensor,
         reward_std: float,
+        pessimism: float = 0.0,
     ) -> FusedCNN:
         """The normalised ensemble-mean r̂ of frames as one inference pass (:class:`FusedCNN`)."""
-        return FusedCNN(self, in_mean, in_std, out_mean, out_std, reward_std)
+        return FusedCNN(self, in_mean, in_std, out_mean, out_std, reward_std, pessimism)
 
     def l2(self) -> torch.Tensor:
         weights: list[torch.Tensor] = []
@@ -315,6 +330,7 @@ class FusedCNN:
         out_mean: torch.Tensor,
         out_std: torch.Tensor,
         reward_std: float,
+        pessimism: float = 0.0,
     ) -> None:
         members = [m for m in net.members if isinstance(m, _MemberCNN)]
         assert len(members) == net.k
@@ -336,10 +352,12 @@ class FusedCNN:
                 self.layers = [[] for _ in members]
             self.hidden_w = torch.stack([m.hidden.weight.T for m in members]).clone()  # (k, f, h)
             self.hidden_b = torch.stack([m.hidden.bias for m in members])[:, None, :].clone()
-            scale = reward_std / (self.k * out_std)  # normalise each member, mean over members
+            # Normalise each member, then the mean over members (less λ spreads, if pessimistic).
+            self.pessimism = pessimism
+            scale = reward_std / (out_std if pessimism > 0 else self.k * out_std)
             self.out_w = torch.stack([m.out.weight[0] for m in members]) * scale[:, None]
-            out_b = torch.stack([m.out.bias[0] for m in members])
-            self.out_b = ((out_b - out_mean) * scale).sum()
+            out_b = (torch.stack([m.out.bias[0] for m in members]) - out_mean) * scale
+            self.out_b = out_b if pessimism > 0 else out_b.sum()
         self.device = self.out_w.device
 
     @torch.inference_mode()
@@ -358,7 +376,11 @@ class FusedCNN:
                 part = F.leaky_relu(F.conv2d(part, weight, bias, stride), self.slope)
             flat.append(part.flatten(1))
         h = F.leaky_relu(torch.baddbmm(self.hidden_b, torch.stack(flat), self.hidden_w), self.slope)
-        r = torch.einsum("kbh,kh->b", h, self.out_w) + self.out_b
+        if self.pessimism > 0:
+            each = torch.einsum("kbh,kh->kb", h, self.out_w) + self.out_b[:, None]
+            r = each.mean(0) - self.pessimism * each.std(0, correction=0)
+        else:
+            r = torch.einsum("kbh,kh->b", h, self.out_w) + self.out_b
         return r.float().cpu().numpy()
 
 
