@@ -415,7 +415,8 @@ def test_page_marks_moments_by_key_and_on_the_timeline(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_page_rates_clips_by_keyboard_and_sends_with_enter(tmp_path: Path) -> None:
     """A query that asks only for ratings: no pair answers, a Send button that waits for a
-    rating; 4 rates the clip in focus (and moves the focus on), 2 the next, Enter sends."""
+    rating; 4 rates the clip in focus (and moves the focus on), 2 the next, Enter sends; u takes
+    the answer back with its ratings."""
     asked = one_query(tmp_path, ("ratings",), steps=12)
     ratings_shown = (
         "() => window.rlhp.current && document.querySelector('.rating')"
@@ -440,10 +441,24 @@ def test_page_rates_clips_by_keyboard_and_sends_with_enter(tmp_path: Path) -> No
             assert store.count_labels() == 0
             page.keyboard.press("Enter")
             wait_for_labels(store, 1)
+            # u takes the answer back: the clips come back with the ratings they were given,
+            # and changing one keeps the other.
+            page.wait_for_function("() => !document.getElementById('undo').hidden")
+            page.keyboard.press("u")
+            page.wait_for_function(
+                f"() => window.rlhp.current && window.rlhp.current.query_id === {asked}"
+                " && document.querySelectorAll('button.rate.on').length === 2",
+                timeout=60_000,
+            )
+            assert store.count_labels() == 0
+            assert page.is_enabled("#extras-send")
+            page.keyboard.press("5")
+            page.keyboard.press("Enter")
+            wait_for_labels(store, 1)
             assert not errors
         (label,) = store.labels()
         assert label.query_id == asked
-        assert label.judgement.ratings == (Rating(0, 4), Rating(1, 2))
+        assert label.judgement.ratings == (Rating(0, 5), Rating(1, 2))
         assert label.judgement.tiers == () and label.judgement.moments == ()
         assert label.seconds is not None and label.seconds > 0
 

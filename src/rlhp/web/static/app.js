@@ -462,6 +462,7 @@ async function loadNext() {
   // The stopwatch: from the clips being shown to the answer (sent with it as seconds).
   state.current = Object.assign({ labeller, shownAt: performance.now() }, query);
   const heard = query.clips.some((clip) => clip.sound_url);
+  restoreMarks(query);
   prepareExtras();
   if (!asksFor("pairs")) {
     say((heard ? "Listen (a plays the left clip, d the right one, s both in turn). " : "") +
@@ -554,6 +555,7 @@ async function send(answerFields) {
   state.busy = true;
   enableAnswers(false);
   say("Saving…");
+  const kept = keptMarks(current);
   try {
     const response = await api("/api/label", {
       method: "POST",
@@ -566,7 +568,7 @@ async function send(answerFields) {
     if (response.ok) {
       const saved = await response.json();
       state.answered += 1;
-      showUndo({ label_id: saved.label_id, labeller: current.labeller });
+      showUndo({ label_id: saved.label_id, labeller: current.labeller }, kept);
       refreshStatus();
       state.busy = false;
       await loadNext();
@@ -1399,15 +1401,50 @@ function showLabellers(rows) {
 // The server takes an answer back for this long after it was given (UNDO_SECONDS).
 const UNDO_MS = 30000;
 
-function showUndo(label) {
+function showUndo(label, kept) {
   state.lastLabel = label;
+  state.lastKept = kept;
   const button = $("undo");
   button.hidden = false;
   clearTimeout(state.undoTimer);
   state.undoTimer = setTimeout(() => {
     button.hidden = true;
     state.lastLabel = null;
+    state.lastKept = null;
   }, UNDO_MS - 1000);
+}
+
+// What an answer marked, rated and corrected, each by its clip's segment: an answer taken back
+// brings its query back with them, in whatever order its clips come.
+function keptMarks(current) {
+  const segment = (position) => current.clips[position].segment_id;
+  const bySegment = (items) => items.map((item) =>
+    Object.assign({}, item, { position: segment(item.position) }));
+  return {
+    query_id: current.query_id,
+    marks: bySegment(state.marks),
+    corrections: bySegment(state.corrections),
+    ratings: Object.entries(state.ratings).map(([position, value]) =>
+      [segment(Number(position)), value]),
+  };
+}
+
+function restoreMarks(query) {
+  const kept = state.restore;
+  state.restore = null;
+  if (!kept || kept.query_id !== query.query_id) {
+    return;
+  }
+  const at = new Map(query.clips.map((clip, position) => [clip.segment_id, position]));
+  const placed = (items) => items.filter((item) => at.has(item.position)).map((item) =>
+    Object.assign({}, item, { position: at.get(item.position) }));
+  state.marks = placed(kept.marks);
+  state.corrections = placed(kept.corrections);
+  for (const [segmentId, value] of kept.ratings) {
+    if (at.has(segmentId)) {
+      state.ratings[at.get(segmentId)] = value;
+    }
+  }
 }
 
 async function undo() {
@@ -1418,6 +1455,8 @@ async function undo() {
   state.busy = true;
   $("undo").hidden = true;
   state.lastLabel = null;
+  const kept = state.lastKept;
+  state.lastKept = null;
   try {
     const response = await api("/api/undo", {
       method: "POST",
@@ -1430,6 +1469,7 @@ async function undo() {
       say("Taken back: here are those clips again.");
       refreshStatus();
       state.busy = false;
+      state.restore = kept;  // their marks, ratings and corrections come back with them
       await loadNext();  // the server leased that query to us again
       return;
     }
