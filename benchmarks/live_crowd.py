@@ -6,10 +6,13 @@ are asked for (the clock starts when it first asks), with ``--beside`` another t
 answer as fast as the page lets them, each after ``--think`` seconds with the pair in front of
 them (0: at once). Measured, per labeller and request: the *next pair* time, from asking for a
 pair to having both clips (waits included: a labeller told "no pair yet" asks again after a
-second, as the page does), its p50/p99/max; answers per second; how often a labeller had to
-wait.
+second, as the page does), its p50/p99/max, and the same of the requests that found a pair
+waiting (the page's own latency, without the run's); answers per second; how often a labeller
+had to wait.
 
-    python benchmarks/live_crowd.py --labellers 16 --seconds 60 --beside
+    python benchmarks/live_crowd.py --labellers 16 --seconds 60 --beside --clip-processes 2
+
+writes ``live_crowd-p{processes}-think{think}.json`` in ``--out``.
 """
 
 from __future__ import annotations
@@ -40,12 +43,15 @@ class Person(Labeller):
         super().__init__(name, port, stop_at, seed, token)
         self.think = think
         self.next_pair: list[float] = []
+        # The next-pair times of the requests that found a pair waiting (no "no pair yet").
+        self.served: list[float] = []
         self.waits = 0
 
     def run(self) -> None:
         try:
             while time.perf_counter() < self.stop_at:
                 asked = time.perf_counter()
+                waited = False
                 while True:
                     status, body = self._request(
                         "next", "GET", f"/api/next?labeller={self.labeller}"
@@ -53,6 +59,7 @@ class Person(Labeller):
                     if status != 204 or time.perf_counter() >= self.stop_at:
                         break
                     self.waits += 1
+                    waited = True
                     time.sleep(RETRY_SECONDS)
                 if status != 200:
                     if status != 204:
@@ -62,6 +69,8 @@ class Person(Labeller):
                 for clip in query["clips"]:
                     self._request("clip", "GET", clip["url"])
                 self.next_pair.append(time.perf_counter() - asked)
+                if not waited:
+                    self.served.append(self.next_pair[-1])
                 time.sleep(self.think)
                 answer = str(self.rng.choice(["left", "right"]))
                 status, body = self._request(
@@ -114,6 +123,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--think", type=float, default=0.0, help="seconds before each answer")
     ap.add_argument("--beside", action="store_true", help="another training run beside it")
+    ap.add_argument("--clip-processes", type=int, default=2, help="the page's drawing processes")
     ap.add_argument("--out", default="benchmarks/results")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="rlhp-live-crowd-"))
@@ -122,7 +132,8 @@ def main() -> int:
     try:
         run = subprocess.Popen(
             [sys.executable, "-m", "rlhp.cli", "train", "--env", args.env, "--teacher", "human",
-             "--steps", "1000000", "--run-dir", str(work / "run"), "--no-progress"],
+             "--steps", "1000000", "--run-dir", str(work / "run"), "--no-progress",
+             "--clip-processes", str(args.clip_processes)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
         )  # fmt: skip
         procs.append(run)
@@ -153,6 +164,7 @@ def main() -> int:
             except subprocess.TimeoutExpired:
                 p.kill()
     times = [t for p in people for t in p.next_pair]
+    served = [t for p in people for t in p.served]
     answers = sum(len(p.acknowledged) for p in people)
     errors = [e for p in people for e in p.errors]
     result = {
@@ -166,14 +178,20 @@ def main() -> int:
         "seconds": round(elapsed, 1),
         "think_seconds": args.think,
         "beside": args.beside,
+        "clip_processes": args.clip_processes,
         "next_pair": percentiles(times) if times else None,
         "next_pair_under_1s": float(np.mean(np.asarray(times) < 1.0)) if times else None,
+        # The same, of the requests that found a pair waiting: the page's own latency, without
+        # the time the run took to ask for more.
+        "next_pair_served": percentiles(served) if served else None,
+        "next_pair_served_under_1s": float(np.mean(np.asarray(served) < 1.0)) if served else None,
         "answers": answers,
         "answers_per_second": round(answers / elapsed, 2),
         "waits": sum(p.waits for p in people),
         "errors": errors[:10],
     }
-    write_result(Path(args.out) / "live_crowd.json", result)
+    name = f"live_crowd-p{args.clip_processes}-think{args.think:g}.json"
+    write_result(Path(args.out) / name, result)
     print(json.dumps(result, indent=1))
     return 1 if errors else 0
 

@@ -205,3 +205,60 @@ def test_the_plot_names_each_observation_and_its_value_at_the_cursor() -> None:
     assert not np.array_equal(named[0][legend], plain[0][legend]), "names drawn"
     assert not np.array_equal(named[0][legend], named[5][legend]), "values follow the cursor"
     assert np.array_equal(named[0][:20], named[5][:20]), "the title stays"
+
+
+@pytest.mark.parametrize("env_id", ["HalfCheetah-v5", "Pendulum-v1"])
+def test_worker_processes_draw_the_clips_the_thread_draws(tmp_path: Path, env_id: str) -> None:
+    """Clips drawn two at a time in worker processes: the same files as one thread writes, and
+    no simulator in the page's own process."""
+    segments = [stepped_segment(env_id, steps=8, seed=k, segment_id=k + 1) for k in range(4)]
+    here = ClipRenderer(tmp_path / "here", env_id, size=64)
+    try:
+        expected = [here.clip(s) for s in segments]
+    finally:
+        here.close()
+    apart = ClipRenderer(tmp_path / "apart", env_id, size=64, processes=2)
+    try:
+        jobs = [apart.submit(s) for s in segments]
+        drawn = [job.result(timeout=120) for job in jobs]
+        assert apart.painter._env is None  # drawn in the worker processes
+    finally:
+        apart.close()
+    assert drawn == expected
+    assert drawn[0].kind == "render"
+    for clip in drawn:
+        assert (tmp_path / "apart" / "clips" / clip.name).read_bytes() == (
+            tmp_path / "here" / "clips" / clip.name
+        ).read_bytes()
+
+
+def test_a_worker_process_that_dies_is_replaced(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    renderer = ClipRenderer(tmp_path, "Pendulum-v1", size=64, processes=1)
+    try:
+        first = renderer.clip(stepped_segment("Pendulum-v1", steps=6, seed=0, segment_id=1))
+        for pid in list(renderer._pools[0]._processes):  # type: ignore[attr-defined]
+            os.kill(pid, signal.SIGKILL)
+        second = renderer.clip(stepped_segment("Pendulum-v1", steps=6, seed=1, segment_id=2))
+    finally:
+        renderer.close()
+    assert first.kind == second.kind == "render" and second.segment_id == 2
+    assert (tmp_path / "clips" / second.name).is_file()
+
+
+def test_a_clip_looks_the_same_whichever_segment_was_drawn_first(tmp_path: Path) -> None:
+    """The MuJoCo camera is placed when the env is first drawn: at its reset state, not at
+    the first segment's, so a clip does not depend on what the renderer drew before it."""
+    one = stepped_segment("HalfCheetah-v5", steps=6, seed=0, segment_id=1)
+    two = stepped_segment("HalfCheetah-v5", steps=6, seed=3, segment_id=2)
+    sprites = []
+    for name, order in (("forward", (one, two)), ("backward", (two, one))):
+        renderer = ClipRenderer(tmp_path / name, "HalfCheetah-v5", size=64)
+        try:
+            clips = {s.id: renderer.clip(s) for s in order}
+        finally:
+            renderer.close()
+        sprites.append((tmp_path / name / "clips" / clips[2].name).read_bytes())
+    assert sprites[0] == sprites[1]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
@@ -110,6 +111,30 @@ def test_killing_the_main_process_leaves_no_orphan_worker(tmp_path):
     assert_all_gone(workers, timeout=20)
     summary = finish(run_dir)
     assert summary["env_steps"] <= STEPS
+
+
+@pytest.mark.slow
+def test_killing_a_run_with_a_page_leaves_neither_the_page_nor_its_painters(tmp_path):
+    """The page's worker draws clips in processes of its own (it is the one worker that is not
+    daemonic): with the run killed, the page goes, and its painters with it."""
+    run_dir = tmp_path / "run"
+    proc = start(run_dir, "--teacher", "human", "--clip-processes", "2")
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        everyone = family(proc)
+        painters = []
+        for p in everyone[1:]:  # the workers' own children: the page's painters
+            with contextlib.suppress(psutil.NoSuchProcess):
+                if p.ppid() != proc.pid and "spawn_main" in " ".join(p.cmdline()):
+                    painters.append(p)
+        if len(painters) >= 2:
+            break
+        time.sleep(0.3)
+    else:
+        raise AssertionError("the page's painters did not start")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(30)
+    assert_all_gone(everyone[1:], timeout=20)
 
 
 @pytest.mark.slow

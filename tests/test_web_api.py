@@ -856,9 +856,10 @@ def test_clips_are_rendered_with_the_runs_own_preset(tmp_path: Path) -> None:
     make_run(run_dir, env_id="MinAtar/Breakout-v1")
     server = LabelServer(run_dir, clip_size=64)
     try:
-        assert server.renderer.presets("MinAtar/Breakout-v1").wrap.keywords["end_penalty"] == -10.0
+        presets = server.renderer.painter.presets
+        assert presets("MinAtar/Breakout-v1").wrap.keywords["end_penalty"] == -10.0
         TrainConfig(env_id="MinAtar/Breakout-v1", end_penalty=-2.5).save(run_dir / "config.json")
-        preset = server.renderer.presets("MinAtar/Breakout-v1")
+        preset = presets("MinAtar/Breakout-v1")
         assert preset.wrap.keywords["end_penalty"] == -2.5
     finally:
         server.stop()

@@ -511,6 +511,18 @@ class TrainConfig:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2))
 
 
+def run_preset(run_dir: str | Path, env_id: str) -> EnvPreset:
+    """The preset a run directory's envs were made with (its config's choices over the
+    task's), or the task's own where the directory has no config of that env (imported labels)."""
+    from rlhp.store.rundir import RunDir  # the store's layer, below this one
+
+    try:
+        cfg = TrainConfig.from_dict(json.loads(RunDir(run_dir).config.read_text()))
+    except (OSError, ValueError, TypeError):
+        return get_preset(env_id)
+    return cfg.preset() if cfg.env_id == env_id else get_preset(env_id)
+
+
 def _tuples(data: dict[str, Any], cls: type) -> dict[str, Any]:
     """JSON turns tuples into lists; turn them back for the tuple-typed fields."""
     out = dict(data)

@@ -9,6 +9,7 @@ from rlhp.core.options import environment
 from rlhp.readers.api import open_run
 from rlhp.readers.inspection import format_status, run_status
 from rlhp.store import Store
+from rlhp.web.clips import CLIP_PROCESSES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,6 +35,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--lease-seconds", type=float, default=120.0,
         help="how long a pair stays with one labeller before it returns to the pool",
+    )  # fmt: skip
+    p.add_argument(
+        "--clip-processes", type=int, default=CLIP_PROCESSES, metavar="N",
+        help="worker processes that draw clips, each one at a time (0: one thread of the "
+        f"page's process); default: {CLIP_PROCESSES}",
     )  # fmt: skip
     p.add_argument(
         "--status", action="store_true",
@@ -65,8 +71,10 @@ def _label(args: argparse.Namespace) -> int:
     # Deferred: the web stack (FastAPI, uvicorn) is loaded only by the command that serves.
     from rlhp.web.server import serve
 
+    if args.clip_processes < 0:
+        raise RlhpError(f"--clip-processes must be 0 or more, got {args.clip_processes}")
     serve(args.run_dir, host=args.host, port=args.port, token=_token(args),
-          lease_seconds=args.lease_seconds)  # fmt: skip
+          lease_seconds=args.lease_seconds, clip_processes=args.clip_processes)  # fmt: skip
     return 0
 
 

@@ -7,7 +7,9 @@ import dataclasses
 
 from rlhp.cli.args import add_config_options, add_trust_argument, values_given
 from rlhp.config import DEFAULT_ENV, DEFAULT_LABELS, DEFAULT_STEPS, TrainConfig
+from rlhp.core.errors import RlhpError
 from rlhp.loop.run import train
+from rlhp.web.clips import CLIP_PROCESSES
 
 DESCRIPTION = (
     "Train an agent from a teacher's preferences over clips of its own behaviour. "
@@ -35,6 +37,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--port", type=int, default=0, help="labelling server port; default: 0, any free one"
     )
+    p.add_argument(
+        "--clip-processes", type=int, default=CLIP_PROCESSES, metavar="N",
+        help="labelling page: worker processes that draw clips, each one at a time (0: one "
+        f"thread of the page's process); default: {CLIP_PROCESSES}",
+    )  # fmt: skip
     p.set_defaults(func=_train)
 
 
@@ -50,7 +57,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def _train(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    summary = train(cfg, resume=args.resume, host=args.host, port=args.port, trust=args.trust)
+    if args.clip_processes < 0:
+        raise RlhpError(f"--clip-processes must be 0 or more, got {args.clip_processes}")
+    summary = train(cfg, resume=args.resume, host=args.host, port=args.port, trust=args.trust,
+                    clip_processes=args.clip_processes)  # fmt: skip
     print(
         f"done: {summary['env']} {summary['reward']} reward, {summary['env_steps']} steps, "
         f"{summary['labels_used']} labels, true return {summary['true_return']:.1f} "

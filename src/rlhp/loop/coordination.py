@@ -34,6 +34,7 @@ from rlhp.reward.versions import ModelFollower
 from rlhp.store import Store
 from rlhp.store.notices import Notices
 from rlhp.store.rundir import RunDir
+from rlhp.web.clips import CLIP_PROCESSES
 
 # Every this many env steps the policy reports its step count (for `rlhp status`, also between
 # the synchronous mode's rounds); in the asynchronous mode it also hands over its segments and
@@ -62,6 +63,7 @@ class RunParts:
     log_scalars: Callable[[dict[str, float]], None]
     host: str = "127.0.0.1"
     port: int = 0
+    clip_processes: int = CLIP_PROCESSES
 
 
 class Coordinator:
@@ -79,6 +81,7 @@ class Coordinator:
         self.state = parts.state
         self.bar = parts.bar
         self.host, self.port = parts.host, parts.port
+        self.clip_processes = parts.clip_processes
         self.log_scalars = parts.log_scalars
         self.fitter = make_fitter(cfg, parts.preset, store, model, parts.rundir.models)
         self.round_every = cfg.round_every or int(min(10_000, max(1_000, cfg.steps // 100)))
@@ -154,7 +157,12 @@ class SyncCoordinator(Coordinator):
             # Deferred: the web stack (FastAPI, uvicorn) is loaded only by runs people label.
             from rlhp.web.server import LabelServer
 
-            self.server = LabelServer(self.rundir.root, host=self.host, port=self.port).start()
+            self.server = LabelServer(
+                self.rundir.root,
+                host=self.host,
+                port=self.port,
+                clip_processes=self.clip_processes,
+            ).start()
             tqdm.write(f"labelling page: {self.server.url}")
 
     def stop(self) -> None:
@@ -222,7 +230,12 @@ class AsyncCoordinator(Coordinator):
             # The page renders clips on CPU: it runs beside the policy, not in its process.
             names.append("server")
             token = secrets.token_urlsafe(24)
-            kwargs["server"] = {"host": self.host, "port": self.port, "token": token}
+            kwargs["server"] = {
+                "host": self.host,
+                "port": self.port,
+                "token": token,
+                "clip_processes": self.clip_processes,
+            }
             self.notices.report_server_port(None)
         self.workers = Workers(
             self.rundir.root, self.cfg, self.preset, names, kwargs, notices=self.notices

@@ -62,6 +62,7 @@ from rlhp.store.backup import scheduled_backup
 from rlhp.store.notices import Notices, RunInfo
 from rlhp.store.rundir import RunDir, RunLock
 from rlhp.store.transfer import seeded_env
+from rlhp.web.clips import CLIP_PROCESSES
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
@@ -80,7 +81,13 @@ def _catch_sigterm() -> Any:
 class Run:
     """One training run; build it with :func:`train` or from a :class:`~rlhp.loop.plan.Plan`."""
 
-    def __init__(self, plan: Plan, host: str = "127.0.0.1", port: int = 0) -> None:
+    def __init__(
+        self,
+        plan: Plan,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        clip_processes: int = CLIP_PROCESSES,
+    ) -> None:
         self.plan = plan
         self.cfg = cfg = plan.cfg
         self.preset = preset = plan.preset
@@ -117,7 +124,7 @@ class Run:
             )
             parts = RunParts(
                 cfg, preset, self.rundir, self.store, self.model, label_schedule(cfg, preset),
-                self.state, self.bar, self._log_scalars, host, port,
+                self.state, self.bar, self._log_scalars, host, port, clip_processes,
             )  # fmt: skip
             if cfg.sync:
                 self.coordinator = SyncCoordinator(parts, teacher=plan.teacher)
@@ -419,11 +426,13 @@ def train(
     host: str = "127.0.0.1",
     port: int = 0,
     trust: bool = False,
+    clip_processes: int = CLIP_PROCESSES,
 ) -> dict[str, Any]:
     """Train an agent as ``cfg`` says; returns the summary also written to ``summary.json``.
 
     ``trust``: a resume may load checkpoints that an earlier rlhp wrote as pickle files (loading
-    those runs their writer's code).
+    those runs their writer's code). ``host``, ``port`` and ``clip_processes``: the labelling
+    page of a human teacher (:class:`~rlhp.web.server.LabelServer`).
 
     Example:
         >>> from rlhp.config import TrainConfig
@@ -446,7 +455,7 @@ def train(
         if resume and done.exists():
             return json.loads(done.read_text())
         try:
-            return Run(plan, host, port).execute()
+            return Run(plan, host, port, clip_processes).execute()
         except OSError as exc:
             if exc.errno in DISK_ERRNOS:
                 raise RlhpError(disk_error_message(exc, plan.run_dir)) from exc

@@ -25,8 +25,6 @@ main process disappears, so no orphan outlives a run.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import functools
 import multiprocessing as mp
 import os
@@ -46,6 +44,7 @@ from rlhp.agents.factory import resolve_device
 from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
 from rlhp.core.options import ENVIRONMENT, environment
+from rlhp.core.processes import die_with_parent
 from rlhp.core.rng import QUERY_STREAM, stream
 from rlhp.envs.presets import EnvPreset
 from rlhp.loop.parts import label_schedule, make_asker, make_fitter, run_teacher
@@ -72,7 +71,6 @@ def heartbeat_limit() -> float:
 
 
 WORKER_NICENESS = 10
-PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
 
 def worker_cpus() -> set[int] | None:
@@ -188,12 +186,15 @@ def _server(
     port: int = 0,
     token: str | None = None,
     heartbeat: Heartbeat | None = None,
+    clip_processes: int = 0,
 ) -> None:
     """The labelling page (a human teacher): its clip rendering stays off the policy's core."""
     # Deferred: the web stack (FastAPI, uvicorn) is loaded only by runs that people label.
     from rlhp.web.server import LabelServer
 
-    server = LabelServer(run_dir, host=host, port=port, token=token).start()
+    server = LabelServer(
+        run_dir, host=host, port=port, token=token, clip_processes=clip_processes
+    ).start()
     if heartbeat is not None:  # beats only while the page answers over HTTP
         heartbeat.alive = functools.partial(answers_http, server.host, server.port, server.token)
     try:
@@ -213,15 +214,6 @@ WORKERS: dict[str, Callable[..., None]] = {
 }
 
 
-def _die_with_parent(parent: int) -> None:
-    """Have the kernel kill this process when its parent dies (Linux), however busy the CPU."""
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != parent:  # the parent died before the request above took effect
-        os._exit(1)
-
-
 def _entry(
     name: str,
     run_dir: str,
@@ -233,7 +225,7 @@ def _entry(
     kwargs: dict[str, Any],
 ) -> None:
     """A worker process: runs ``WORKERS[name]`` until told to stop or orphaned."""
-    _die_with_parent(parent)
+    die_with_parent(parent)
     # Ctrl-C and SIGTERM go to the whole process group: the main process checkpoints and then
     # stops the workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -331,7 +323,10 @@ class Workers:
                 self.cpus,
                 self.kwargs.get(name, {}),
             ),
-            daemon=True,
+            # The page's worker draws clips in processes of its own, which a daemonic process
+            # may not start; like every worker it dies with the run (die_with_parent) and
+            # stop() ends it.
+            daemon=name != "server",
         )
         proc.start()
         self._procs[name] = proc

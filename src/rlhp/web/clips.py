@@ -3,8 +3,8 @@
 A clip is a JPEG *sprite sheet* (all frames of a segment tiled in a grid) plus a small JSON file
 describing it; the page draws one tile at a time on a canvas, so two clips play looping and in
 sync from one timer. Rendering goes through one worker thread (an OpenGL context belongs to the
-thread that made it) and every clip is cached in ``RUN_DIR/clips/``, the only folder the labelling
-server ever serves files from.
+thread that made it), or through worker processes fed in order of priority, and every clip is
+cached in ``RUN_DIR/clips/``, the only folder the labelling server ever serves files from.
 
 Three kinds of clip, chosen by what a segment holds:
 
@@ -27,12 +27,14 @@ import itertools
 import json
 import logging
 import math
+import multiprocessing
 import os
 import queue
 import re
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -40,6 +42,7 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from rlhp.core.processes import die_with_parent
 from rlhp.core.segments import Segment
 from rlhp.envs.pixels import frame_rgb
 from rlhp.envs.presets import EnvPreset, get_preset
@@ -65,6 +68,9 @@ CLIP_FILE_RE = re.compile(r"segment-[0-9]{1,19}(-[0-9a-f]{16})?\.(jpg|json|wav)"
 PRIORITY_NOW = 0
 PRIORITY_AHEAD = 1
 PRIORITY_POLICY = 2
+# The page of a run (rlhp train --teacher human, rlhp label) draws clips in this many worker
+# processes, two at a time: a laptop's cores, not one thread beside the page's own requests.
+CLIP_PROCESSES = 2
 
 
 @dataclass(frozen=True)
@@ -238,17 +244,242 @@ def plot_frames(
     return frames
 
 
+class ClipPainter:
+    """Draws a segment's clip and writes it to ``clips_dir`` (no threads, no queue): what
+    :class:`ClipRenderer` runs in its worker thread, or in each of its worker processes.
+
+    Args:
+        clips_dir: where the clip's files go.
+        env_id: the Gymnasium id of the run's task (needed to replay simulator states);
+            setting another one later replaces the env.
+        presets: the preset of an env id as the run made its envs; must pickle (a module's
+            function, or a ``functools.partial`` of one) where the painter runs in a process.
+        size: width and height of a rendered frame in pixels.
+        max_frames: at most this many frames per clip (longer segments are sampled evenly).
+        jpeg_quality: JPEG quality of the sprite sheets.
+    """
+
+    def __init__(
+        self,
+        clips_dir: Path,
+        env_id: str | None,
+        presets: Callable[[str], EnvPreset] = get_preset,
+        size: int = 256,
+        max_frames: int = 60,
+        jpeg_quality: int = 85,
+    ) -> None:
+        self.clips_dir = clips_dir
+        self.presets = presets
+        self.size = size
+        self.max_frames = max_frames
+        self.jpeg_quality = jpeg_quality
+        self._env_id = env_id
+        self._env: Any = None
+        self._env_failed = False
+        self._dt: float | None = None
+
+    @property
+    def env_id(self) -> str | None:
+        return self._env_id
+
+    @env_id.setter
+    def env_id(self, env_id: str | None) -> None:
+        if env_id != self._env_id:
+            self.close()
+            self._env_id, self._env_failed = env_id, False
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None
+
+    def _state_env(self) -> Any:
+        if self._env is None and not self._env_failed and self.env_id:
+            try:
+                self._env = self._make_env()
+            except Exception:
+                log.exception("cannot make %s to render clips; showing plots instead", self.env_id)
+                self._env_failed = True
+        return self._env
+
+    def _make_env(self) -> Any:
+        choose_gl_backend()
+        assert self.env_id is not None  # _state_env asks only when it is known
+        preset = self.presets(self.env_id)
+        sized = preset.with_overrides(
+            env_kwargs={**preset.env_kwargs, "width": self.size, "height": self.size}
+        )
+        try:
+            env = sized.make_env(render_mode="rgb_array")
+        except (TypeError, AssertionError, ValueError):
+            # Classic control draws at its own size, MiniGrid reads width and height as the
+            # grid's: such an env is asked to draw at the clip's size where it says its size,
+            # and its frames are scaled otherwise.
+            env = preset.make_env(render_mode="rgb_array")
+            draw_at_size(env.unwrapped, self.size)
+        env.reset(seed=0)
+        # A MuJoCo viewer places its camera from the state it is first drawn in: drawn first
+        # here, every clip is drawn from the same camera, whichever segment came first.
+        env.render()
+        # MuJoCo and Pendulum have dt; CartPole calls its time step tau.
+        unwrapped = env.unwrapped
+        self._dt = float(getattr(unwrapped, "dt", 0.0) or getattr(unwrapped, "tau", 0.0)) or None
+        return env
+
+    def render_frames(self, segment: Segment) -> tuple[list[np.ndarray], str, float | None]:
+        """The frames of a segment's clip, the clip's kind and the time step between frames."""
+        steps = frame_indices(len(segment), self.max_frames)
+        if segment.states is not None:
+            env = self._state_env()
+            if env is not None:
+                try:
+                    frames = []
+                    for t in steps:
+                        set_physics_state(env, segment.states[t])
+                        frames.append(self._sized(np.asarray(env.render())))
+                    return frames, "render", self._dt
+                except Exception:  # a state the simulator refuses: the plot still shows it
+                    log.exception("cannot replay segment %s; showing a plot", segment.id)
+        pixels = pixel_frames(segment.obs)
+        if pixels is not None:
+            return [pixels[t] for t in steps], "pixels", None
+        return plot_frames(segment.obs[steps], self.size, self._obs_names()), "plot", None
+
+    def _obs_names(self) -> list[str] | None:
+        """Names of the observation's numbers, where the env gives them
+        (``observation_names`` on the unwrapped env, as a user's env may define)."""
+        env = self._state_env()
+        names = getattr(env.unwrapped, "observation_names", None) if env is not None else None
+        return [str(x) for x in names] if names is not None else None
+
+    def _sized(self, frame: np.ndarray) -> np.ndarray:
+        """A frame whose longer side is the clip size (an env that draws at its own size)."""
+        h, w = frame.shape[:2]
+        if max(h, w) == self.size:
+            return frame
+        scale = self.size / max(h, w)
+        image = Image.fromarray(frame).resize(
+            (max(1, round(w * scale)), max(1, round(h * scale))), Image.Resampling.LANCZOS
+        )
+        return np.asarray(image)
+
+    def sound(self, segment: Segment) -> tuple[list[np.ndarray], bytes, float] | None:
+        """For a task judged by ear: the clip's frames (one a step), its WAV and its frame
+        rate (real time); ``None`` for a task whose clips are pictures only."""
+        if segment.states is None:
+            return None
+        env = self._state_env()
+        unwrapped = getattr(env, "unwrapped", None)
+        render_sound = getattr(unwrapped, "render_sound", None)
+        if not callable(render_sound):
+            return None
+        samples, rate = render_sound(segment.states, segment.actions)
+        span = getattr(unwrapped, "render_span", None)
+        frames = []
+        for t in range(len(segment)):
+            if callable(span):
+                frame = span(segment.states, segment.actions, t)
+            else:
+                set_physics_state(env, segment.states[t])
+                frame = env.render()
+            frames.append(self._sized(np.asarray(frame)))
+        seconds = len(samples) / rate
+        return frames, wav_bytes(np.asarray(samples), int(rate)), len(frames) / seconds
+
+    def paint(self, segment: Segment) -> Clip:
+        """Draw the segment's clip and write its files (the JSON last); the clip."""
+        try:
+            heard = self.sound(segment)
+        except Exception:  # the env's own sound or picture code: the clip is still shown
+            log.exception("cannot render the sound of segment %s; showing pictures", segment.id)
+            heard = None
+        if heard is not None:
+            frames, wav, fps = heard
+            kind = "sound"
+        else:
+            frames, kind, dt = self.render_frames(segment)
+            fps = clip_fps(len(frames), len(segment), dt)
+        sheet, columns = sprite_sheet(frames)
+        h, w = frames[0].shape[:2]
+        digest = segment_digest(segment)
+        name = ClipRenderer.clip_name(_stored_id(segment), digest)
+        clip = Clip(
+            name=name,
+            segment_id=_stored_id(segment),
+            frames=len(frames),
+            fps=round(fps, 3),
+            width=int(w),
+            height=int(h),
+            columns=columns,
+            kind=kind,
+            env_step=int(segment.env_step),
+            sound=name.replace(".jpg", ".wav") if heard is not None else None,
+            steps=len(segment),
+        )
+        if heard is not None:
+            assert clip.sound is not None
+            sound_path = self.clips_dir / clip.sound
+            tmp = sound_path.with_suffix(".wav.tmp")
+            tmp.write_bytes(wav)
+            os.replace(tmp, sound_path)
+        image_path = self.clips_dir / clip.name
+        tmp = image_path.with_suffix(".jpg.tmp")
+        sheet.save(tmp, format="JPEG", quality=self.jpeg_quality)
+        os.replace(tmp, image_path)
+        meta_path = self.clips_dir / f"segment-{clip.segment_id}.json"
+        tmp = meta_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps({**clip.to_json(), "digest": digest}))
+        # The JSON is written last: its presence means the sprite is complete.
+        os.replace(tmp, meta_path)
+        return clip
+
+
+def draw_at_size(unwrapped: Any, size: int) -> None:
+    """Ask a classic-control env whose drawing scales with its square screen (Pendulum's
+    ``screen_dim``, Acrobot's ``SCREEN_DIM``) to draw at the clip's size: 256 pixels take a
+    quarter of the time of drawing 500 and scaling them. CartPole and MountainCar draw their
+    bodies in fixed pixels, so their frames are scaled instead."""
+    for name in ("screen_dim", "SCREEN_DIM"):
+        if isinstance(getattr(unwrapped, name, None), int):
+            setattr(unwrapped, name, size)
+            return
+
+
+# The painter of a worker process (ClipRenderer(processes=N)): one per process, made by
+# _start_painter, its env kept between clips.
+_PAINTER: ClipPainter | None = None
+
+
+def _start_painter(clips_dir: Path, presets: Callable[[str], EnvPreset], size: int,
+                   max_frames: int, jpeg_quality: int, parent: int) -> None:  # fmt: skip
+    global _PAINTER
+    die_with_parent(parent)  # the page's process killed: its painters go too
+    _PAINTER = ClipPainter(clips_dir, None, presets, size, max_frames, jpeg_quality)
+
+
+def _paint_in_process(segment: Segment | None, env_id: str | None) -> Clip | None:
+    """A worker process's job: the clip of ``segment`` (``None``: only start up)."""
+    assert _PAINTER is not None
+    if segment is None:
+        return None
+    _PAINTER.env_id = env_id
+    return _PAINTER.paint(segment)
+
+
 class ClipRenderer:
-    """Renders and caches the clips of segments, one worker thread doing all the rendering.
+    """Renders and caches the clips of segments, in order of priority.
 
     Args:
         run_dir: the run directory; clips go to ``run_dir/clips/``.
         env_id: the Gymnasium id of the run's task (needed to replay MuJoCo states).
         presets: the preset of an env id as the run made its envs (the run's own choices over
-            the task's); by default the task's own.
+            the task's); by default the task's own. It must pickle where ``processes`` > 0.
         size: width and height of a rendered frame in pixels.
         max_frames: at most this many frames per clip (longer segments are sampled evenly).
         jpeg_quality: JPEG quality of the sprite sheets.
+        processes: 0 draws every clip in one thread of this process; N > 0 draws N at a time,
+            each in a worker process of its own (with its own simulator), so that drawing uses
+            more than one core and leaves this process's interpreter to the page.
     """
 
     def __init__(
@@ -259,23 +490,50 @@ class ClipRenderer:
         max_frames: int = 60,
         jpeg_quality: int = 85,
         presets: Callable[[str], EnvPreset] = get_preset,
+        processes: int = 0,
     ) -> None:
-        self.presets = presets
+        if processes < 0:
+            raise ValueError(f"processes must be 0 or more, got {processes}")
         self.clips_dir = Path(run_dir) / CLIPS_DIR
         self.clips_dir.mkdir(parents=True, exist_ok=True)
-        self.env_id = env_id
-        self.size = size
-        self.max_frames = max_frames
-        self.jpeg_quality = jpeg_quality
-        self._env: Any = None
-        self._env_failed = False
-        self._dt: float | None = None
+        self.painter = ClipPainter(self.clips_dir, env_id, presets, size, max_frames, jpeg_quality)
+        self.processes = processes
         self._lock = threading.Lock()
         self._jobs: dict[int, Future[Clip]] = {}
         self._queue: queue.PriorityQueue[tuple[int, int, Segment | None]] = queue.PriorityQueue()
         self._counter = itertools.count()
-        self._thread = threading.Thread(target=self._work, name="rlhp-clip-renderer", daemon=True)
-        self._thread.start()
+        self._pools = [self._pool() for _ in range(processes)]
+        self._threads = [
+            threading.Thread(
+                target=self._work,
+                args=(k if processes else None,),
+                name=f"rlhp-clip-renderer-{k}",
+                daemon=True,
+            )
+            for k in range(max(1, processes))
+        ]
+        for thread in self._threads:
+            thread.start()
+
+    @property
+    def env_id(self) -> str | None:
+        return self.painter.env_id
+
+    @env_id.setter
+    def env_id(self, env_id: str | None) -> None:
+        self.painter.env_id = env_id
+
+    def _pool(self) -> ProcessPoolExecutor:
+        """One worker process, started now (spawned: this process has threads)."""
+        p = self.painter
+        pool = ProcessPoolExecutor(
+            1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_start_painter,
+            initargs=(p.clips_dir, p.presets, p.size, p.max_frames, p.jpeg_quality, os.getpid()),
+        )
+        pool.submit(_paint_in_process, None, None)
+        return pool
 
     # -- cache ------------------------------------------------------------------------------
 
@@ -351,14 +609,21 @@ class ClipRenderer:
         """The clip of a segment, rendering it now (ahead of everything queued) if needed."""
         return self.submit(segment, PRIORITY_NOW).result(timeout)
 
+    def render_frames(self, segment: Segment) -> tuple[list[np.ndarray], str, float | None]:
+        """The frames of a segment's clip (in this thread), its kind and the time step."""
+        return self.painter.render_frames(segment)
+
     def close(self) -> None:
-        """Stop the worker after the job in hand; queued jobs are cancelled."""
-        self._queue.put((-1, next(self._counter), None))
-        self._thread.join(timeout=60)
+        """Stop the workers after the jobs in hand; queued jobs are cancelled."""
+        for _ in self._threads:
+            self._queue.put((-1, next(self._counter), None))
+        for thread in self._threads:
+            thread.join(timeout=60)
 
-    # -- worker -------------------------------------------------------------------------------
+    # -- workers ------------------------------------------------------------------------------
 
-    def _work(self) -> None:
+    def _work(self, k: int | None) -> None:
+        """Take the most urgent job and draw it: here, or in worker process ``k``."""
         try:
             while True:
                 _, _, segment = self._queue.get()
@@ -369,7 +634,8 @@ class ClipRenderer:
                 if job is None or job.done() or not job.set_running_or_notify_cancel():
                     continue
                 try:
-                    job.set_result(self._render(segment))
+                    clip = self.painter.paint(segment) if k is None else self._drawn(k, segment)
+                    job.set_result(clip)
                 except Exception as exc:
                     log.exception("rendering the clip of segment %s failed", segment.id)
                     job.set_exception(exc)
@@ -378,142 +644,26 @@ class ClipRenderer:
                 for job in self._jobs.values():
                     if not job.done():
                         job.cancel()
-            if self._env is not None:
-                self._env.close()
-
-    def _state_env(self) -> Any:
-        if self._env is None and not self._env_failed and self.env_id:
-            try:
-                self._env = self._make_env()
-            except Exception:
-                log.exception("cannot make %s to render clips; showing plots instead", self.env_id)
-                self._env_failed = True
-        return self._env
-
-    def _make_env(self) -> Any:
-        choose_gl_backend()
-        assert self.env_id is not None  # _state_env asks only when it is known
-        preset = self.presets(self.env_id)
-        sized = preset.with_overrides(
-            env_kwargs={**preset.env_kwargs, "width": self.size, "height": self.size}
-        )
-        try:
-            env = sized.make_env(render_mode="rgb_array")
-        except (TypeError, AssertionError, ValueError):
-            # Classic control draws at its own size, MiniGrid reads width and height as the
-            # grid's: frames are scaled instead.
-            env = preset.make_env(render_mode="rgb_array")
-        env.reset(seed=0)
-        # MuJoCo and Pendulum have dt; CartPole calls its time step tau.
-        unwrapped = env.unwrapped
-        self._dt = float(getattr(unwrapped, "dt", 0.0) or getattr(unwrapped, "tau", 0.0)) or None
-        return env
-
-    def render_frames(self, segment: Segment) -> tuple[list[np.ndarray], str, float | None]:
-        """The frames of a segment's clip, the clip's kind and the time step between frames."""
-        steps = frame_indices(len(segment), self.max_frames)
-        if segment.states is not None:
-            env = self._state_env()
-            if env is not None:
-                try:
-                    frames = []
-                    for t in steps:
-                        set_physics_state(env, segment.states[t])
-                        frames.append(self._sized(np.asarray(env.render())))
-                    return frames, "render", self._dt
-                except Exception:  # a state the simulator refuses: the plot still shows it
-                    log.exception("cannot replay segment %s; showing a plot", segment.id)
-        pixels = pixel_frames(segment.obs)
-        if pixels is not None:
-            return [pixels[t] for t in steps], "pixels", None
-        return plot_frames(segment.obs[steps], self.size, self._obs_names()), "plot", None
-
-    def _obs_names(self) -> list[str] | None:
-        """Names of the observation's numbers, where the env gives them
-        (``observation_names`` on the unwrapped env, as a user's env may define)."""
-        env = self._state_env()
-        names = getattr(env.unwrapped, "observation_names", None) if env is not None else None
-        return [str(x) for x in names] if names is not None else None
-
-    def _sized(self, frame: np.ndarray) -> np.ndarray:
-        """A frame whose longer side is the clip size (classic control draws 600×400)."""
-        h, w = frame.shape[:2]
-        if max(h, w) == self.size:
-            return frame
-        scale = self.size / max(h, w)
-        image = Image.fromarray(frame).resize(
-            (max(1, round(w * scale)), max(1, round(h * scale))), Image.Resampling.LANCZOS
-        )
-        return np.asarray(image)
-
-    def sound(self, segment: Segment) -> tuple[list[np.ndarray], bytes, float] | None:
-        """For a task judged by ear: the clip's frames (one a step), its WAV and its frame
-        rate (real time); ``None`` for a task whose clips are pictures only."""
-        if segment.states is None:
-            return None
-        env = self._state_env()
-        unwrapped = getattr(env, "unwrapped", None)
-        render_sound = getattr(unwrapped, "render_sound", None)
-        if not callable(render_sound):
-            return None
-        samples, rate = render_sound(segment.states, segment.actions)
-        span = getattr(unwrapped, "render_span", None)
-        frames = []
-        for t in range(len(segment)):
-            if callable(span):
-                frame = span(segment.states, segment.actions, t)
+            if k is None:
+                self.painter.close()
             else:
-                set_physics_state(env, segment.states[t])
-                frame = env.render()
-            frames.append(self._sized(np.asarray(frame)))
-        seconds = len(samples) / rate
-        return frames, wav_bytes(np.asarray(samples), int(rate)), len(frames) / seconds
+                self._pools[k].shutdown(wait=True, cancel_futures=True)
 
-    def _render(self, segment: Segment) -> Clip:
-        try:
-            heard = self.sound(segment)
-        except Exception:  # the env's own sound or picture code: the clip is still shown
-            log.exception("cannot render the sound of segment %s; showing pictures", segment.id)
-            heard = None
-        if heard is not None:
-            frames, wav, fps = heard
-            kind = "sound"
-        else:
-            frames, kind, dt = self.render_frames(segment)
-            fps = clip_fps(len(frames), len(segment), dt)
-        sheet, columns = sprite_sheet(frames)
-        h, w = frames[0].shape[:2]
-        digest = segment_digest(segment)
-        name = self.clip_name(_stored_id(segment), digest)
-        clip = Clip(
-            name=name,
-            segment_id=_stored_id(segment),
-            frames=len(frames),
-            fps=round(fps, 3),
-            width=int(w),
-            height=int(h),
-            columns=columns,
-            kind=kind,
-            env_step=int(segment.env_step),
-            sound=name.replace(".jpg", ".wav") if heard is not None else None,
-            steps=len(segment),
-        )
-        if heard is not None:
-            assert clip.sound is not None
-            sound_path = self.clips_dir / clip.sound
-            tmp = sound_path.with_suffix(".wav.tmp")
-            tmp.write_bytes(wav)
-            os.replace(tmp, sound_path)
-        image_path = self.clips_dir / clip.name
-        tmp = image_path.with_suffix(".jpg.tmp")
-        sheet.save(tmp, format="JPEG", quality=self.jpeg_quality)
-        os.replace(tmp, image_path)
-        meta_path = self.clips_dir / f"segment-{clip.segment_id}.json"
-        tmp = meta_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps({**clip.to_json(), "digest": digest}))
-        # The JSON is written last: its presence means the sprite is complete.
-        os.replace(tmp, meta_path)
-        return clip
+    def _drawn(self, k: int, segment: Segment) -> Clip:
+        """The clip as worker process ``k`` draws it; a process that died (killed, out of
+        memory) is replaced, and the clip asked of the new one once."""
+        for attempt in range(2):
+            try:
+                clip = self._pools[k].submit(_paint_in_process, segment, self.env_id).result()
+                assert clip is not None
+                return clip
+            except BrokenProcessPool:
+                log.error("the clip process %d died; starting another", k)
+                self._pools[k].shutdown(wait=False)
+                self._pools[k] = self._pool()
+                if attempt:
+                    raise
+        raise AssertionError("unreachable")
 
 
 def segment_digest(segment: Segment) -> str:

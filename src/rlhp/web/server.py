@@ -25,7 +25,7 @@ keep-alive connections after :data:`KEEP_ALIVE_SECONDS`.
 from __future__ import annotations
 
 import contextlib
-import json
+import functools
 import logging
 import math
 import re
@@ -43,7 +43,7 @@ import gymnasium as gym
 import numpy as np
 import uvicorn
 
-from rlhp.config import TrainConfig
+from rlhp.config import run_preset
 from rlhp.core.durable import atomic_write_text
 from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import EnvPreset, get_preset
@@ -52,7 +52,13 @@ from rlhp.store import Query, Store
 from rlhp.store.notices import Notices
 from rlhp.store.rundir import RunDir
 from rlhp.web.app import MAX_BODY_BYTES, build_app
-from rlhp.web.clips import PRIORITY_AHEAD, PRIORITY_NOW, PRIORITY_POLICY, Clip, ClipRenderer
+from rlhp.web.clips import (
+    PRIORITY_AHEAD,
+    PRIORITY_NOW,
+    PRIORITY_POLICY,
+    Clip,
+    ClipRenderer,
+)
 from rlhp.web.guard import GuardedProtocol
 from rlhp.web.invitations import Invitations
 
@@ -113,6 +119,8 @@ class LabelServer:
         clip_size: width and height of rendered frames in pixels.
         max_frames: at most this many frames per clip.
         policy_clip_seconds: how often the clip of the current policy is refreshed.
+        clip_processes: how many worker processes draw clips, each one at a time (0: one
+            thread of this process draws them all; see :class:`~rlhp.web.clips.ClipRenderer`).
 
     Example::
 
@@ -133,6 +141,7 @@ class LabelServer:
         clip_size: int = 256,
         max_frames: int = 60,
         policy_clip_seconds: float = 30.0,
+        clip_processes: int = 0,
     ) -> None:
         if lease_seconds <= 0:
             raise RlhpError(f"lease seconds must be positive, got {lease_seconds}")
@@ -152,7 +161,8 @@ class LabelServer:
             self._env_id(),
             size=clip_size,
             max_frames=max_frames,
-            presets=self._run_preset,
+            presets=functools.partial(run_preset, self.run_dir),
+            processes=clip_processes,
         )
         try:
             self._http = HttpService(host, port)
@@ -249,14 +259,8 @@ class LabelServer:
         return info.env_id if info else None
 
     def _run_preset(self, env_id: str) -> EnvPreset:
-        """The preset the run made its envs with (its config's choices over the task's), or
-        the task's own where the directory has no config of that env (imported labels)."""
-        config = RunDir(self.run_dir).config
-        try:
-            cfg = TrainConfig.from_dict(json.loads(config.read_text()))
-        except (OSError, ValueError, TypeError):
-            return get_preset(env_id)
-        return cfg.preset() if cfg.env_id == env_id else get_preset(env_id)
+        """The preset the run made its envs with (:func:`rlhp.config.run_preset`)."""
+        return run_preset(self.run_dir, env_id)
 
     def action_choices(self) -> dict[str, Any] | None:
         """What a correction may name in this run: ``{"kind": "discrete", "names": [...]}``
