@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -262,3 +263,26 @@ def test_a_clip_looks_the_same_whichever_segment_was_drawn_first(tmp_path: Path)
             renderer.close()
         sprites.append((tmp_path / name / "clips" / clips[2].name).read_bytes())
     assert sprites[0] == sprites[1]
+
+
+def test_a_clip_asked_for_again_while_it_is_drawn_is_drawn_once(tmp_path: Path) -> None:
+    """Render-ahead asks again for clips it asked for: with two drawing threads the second
+    request for a clip in hand waits on the same job, and nothing else is dropped."""
+    from rlhp.web.clips import PRIORITY_NOW
+
+    first, other = (stepped_segment("HalfCheetah-v5", steps=30, seed=k, segment_id=k + 1)
+                    for k in range(2))  # fmt: skip
+    renderer = ClipRenderer(tmp_path, "HalfCheetah-v5", size=64, processes=2)
+    try:
+        job = renderer.submit(first)
+        deadline = time.time() + 60
+        while not job.running() and not job.done() and time.time() < deadline:
+            time.sleep(0.01)
+        again = renderer.submit(first, PRIORITY_NOW)
+        later = renderer.submit(other)
+        assert again is job
+        assert job.result(timeout=120).segment_id == 1
+        assert later.result(timeout=120).segment_id == 2
+        assert all(thread.is_alive() for thread in renderer._threads)
+    finally:
+        renderer.close()

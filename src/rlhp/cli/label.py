@@ -71,8 +71,6 @@ def _label(args: argparse.Namespace) -> int:
     # Deferred: the web stack (FastAPI, uvicorn) is loaded only by the command that serves.
     from rlhp.web.server import serve
 
-    if args.clip_processes < 0:
-        raise RlhpError(f"--clip-processes must be 0 or more, got {args.clip_processes}")
     serve(args.run_dir, host=args.host, port=args.port, token=_token(args),
           lease_seconds=args.lease_seconds, clip_processes=args.clip_processes)  # fmt: skip
     return 0

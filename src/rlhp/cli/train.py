@@ -7,7 +7,6 @@ import dataclasses
 
 from rlhp.cli.args import add_config_options, add_trust_argument, values_given
 from rlhp.config import DEFAULT_ENV, DEFAULT_LABELS, DEFAULT_STEPS, TrainConfig
-from rlhp.core.errors import RlhpError
 from rlhp.loop.run import train
 from rlhp.web.clips import CLIP_PROCESSES
 
@@ -57,8 +56,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def _train(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    if args.clip_processes < 0:
-        raise RlhpError(f"--clip-processes must be 0 or more, got {args.clip_processes}")
     summary = train(cfg, resume=args.resume, host=args.host, port=args.port, trust=args.trust,
                     clip_processes=args.clip_processes)  # fmt: skip
     print(

@@ -62,7 +62,7 @@ from rlhp.store.backup import scheduled_backup
 from rlhp.store.notices import Notices, RunInfo
 from rlhp.store.rundir import RunDir, RunLock
 from rlhp.store.transfer import seeded_env
-from rlhp.web.clips import CLIP_PROCESSES
+from rlhp.web.clips import CLIP_PROCESSES, check_processes
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
@@ -439,6 +439,7 @@ def train(
         >>> summary = train(TrainConfig(env_id="Pendulum-v1", steps=20_000, labels=100,
         ...                             run_dir="runs/pendulum"))  # doctest: +SKIP
     """
+    check_processes(clip_processes)  # before anything is written
     rundir = RunDir(cfg.run_dir)
     lock = RunLock(rundir)
     if resume and rundir.is_run():

@@ -31,6 +31,7 @@ import multiprocessing
 import os
 import queue
 import re
+import signal
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -42,6 +43,7 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from rlhp.core.errors import RlhpError
 from rlhp.core.processes import die_with_parent
 from rlhp.core.segments import Segment
 from rlhp.envs.pixels import frame_rgb
@@ -71,6 +73,15 @@ PRIORITY_POLICY = 2
 # The page of a run (rlhp train --teacher human, rlhp label) draws clips in this many worker
 # processes, two at a time: a laptop's cores, not one thread beside the page's own requests.
 CLIP_PROCESSES = 2
+# A worker process that draws one clip for longer than this is taken for hung.
+DRAW_SECONDS = 300.0
+
+
+def check_processes(processes: int) -> int:
+    """``processes`` if it is a number of clip-drawing processes (0 or more), else RlhpError."""
+    if processes < 0:
+        raise RlhpError(f"--clip-processes must be 0 or more, got {processes}")
+    return processes
 
 
 @dataclass(frozen=True)
@@ -320,7 +331,10 @@ class ClipPainter:
         env.reset(seed=0)
         # A MuJoCo viewer places its camera from the state it is first drawn in: drawn first
         # here, every clip is drawn from the same camera, whichever segment came first.
-        env.render()
+        try:
+            env.render()
+        except Exception:  # an env that cannot draw: its clips are plots (or its own spans)
+            log.exception("cannot draw %s; its clips show what else they can", self.env_id)
         # MuJoCo and Pendulum have dt; CartPole calls its time step tau.
         unwrapped = env.unwrapped
         self._dt = float(getattr(unwrapped, "dt", 0.0) or getattr(unwrapped, "tau", 0.0)) or None
@@ -454,6 +468,8 @@ def _start_painter(clips_dir: Path, presets: Callable[[str], EnvPreset], size: i
                    max_frames: int, jpeg_quality: int, parent: int) -> None:  # fmt: skip
     global _PAINTER
     die_with_parent(parent)  # the page's process killed: its painters go too
+    # Ctrl-C reaches the whole process group: the page stops its painters itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _PAINTER = ClipPainter(clips_dir, None, presets, size, max_frames, jpeg_quality)
 
 
@@ -492,12 +508,15 @@ class ClipRenderer:
         presets: Callable[[str], EnvPreset] = get_preset,
         processes: int = 0,
     ) -> None:
-        if processes < 0:
-            raise ValueError(f"processes must be 0 or more, got {processes}")
+        check_processes(processes)
         self.clips_dir = Path(run_dir) / CLIPS_DIR
         self.clips_dir.mkdir(parents=True, exist_ok=True)
+        # The env a clip is drawn in: set by any thread, taken up by the drawing thread (the
+        # painter's env, an OpenGL context, belongs to the thread that draws).
+        self.env_id = env_id
         self.painter = ClipPainter(self.clips_dir, env_id, presets, size, max_frames, jpeg_quality)
         self.processes = processes
+        self._closing = threading.Event()
         self._lock = threading.Lock()
         self._jobs: dict[int, Future[Clip]] = {}
         self._queue: queue.PriorityQueue[tuple[int, int, Segment | None]] = queue.PriorityQueue()
@@ -514,14 +533,6 @@ class ClipRenderer:
         ]
         for thread in self._threads:
             thread.start()
-
-    @property
-    def env_id(self) -> str | None:
-        return self.painter.env_id
-
-    @env_id.setter
-    def env_id(self, env_id: str | None) -> None:
-        self.painter.env_id = env_id
 
     def _pool(self) -> ProcessPoolExecutor:
         """One worker process, started now (spawned: this process has threads)."""
@@ -615,6 +626,7 @@ class ClipRenderer:
 
     def close(self) -> None:
         """Stop the workers after the jobs in hand; queued jobs are cancelled."""
+        self._closing.set()
         for _ in self._threads:
             self._queue.put((-1, next(self._counter), None))
         for thread in self._threads:
@@ -629,41 +641,65 @@ class ClipRenderer:
                 _, _, segment = self._queue.get()
                 if segment is None:
                     break
-                with self._lock:
+                with self._lock:  # a job queued twice is taken by one thread only
                     job = self._jobs.get(_stored_id(segment))
-                if job is None or job.done() or not job.set_running_or_notify_cancel():
-                    continue
+                    if job is None or job.done() or job.running():
+                        continue
+                    if not job.set_running_or_notify_cancel():
+                        continue
                 try:
-                    clip = self.painter.paint(segment) if k is None else self._drawn(k, segment)
+                    if k is None:
+                        self.painter.env_id = self.env_id
+                        clip = self.painter.paint(segment)
+                    else:
+                        clip = self._drawn(k, segment)
                     job.set_result(clip)
                 except Exception as exc:
                     log.exception("rendering the clip of segment %s failed", segment.id)
                     job.set_exception(exc)
         finally:
-            with self._lock:
-                for job in self._jobs.values():
-                    if not job.done():
-                        job.cancel()
+            if self._closing.is_set():
+                with self._lock:
+                    for job in self._jobs.values():
+                        if not job.done():
+                            job.cancel()
             if k is None:
                 self.painter.close()
             else:
                 self._pools[k].shutdown(wait=True, cancel_futures=True)
 
     def _drawn(self, k: int, segment: Segment) -> Clip:
-        """The clip as worker process ``k`` draws it; a process that died (killed, out of
-        memory) is replaced, and the clip asked of the new one once."""
+        """The clip as worker process ``k`` draws it. A process that died (killed, out of
+        memory) is replaced and the clip asked of the new one once; one that takes longer than
+        :data:`DRAW_SECONDS` is taken for hung, killed and replaced, and the clip fails."""
         for attempt in range(2):
+            pool = self._pools[k]
             try:
-                clip = self._pools[k].submit(_paint_in_process, segment, self.env_id).result()
+                job = pool.submit(_paint_in_process, segment, self.env_id)
+                clip = job.result(timeout=DRAW_SECONDS)
                 assert clip is not None
                 return clip
             except BrokenProcessPool:
+                if self._closing.is_set():
+                    raise
                 log.error("the clip process %d died; starting another", k)
-                self._pools[k].shutdown(wait=False)
-                self._pools[k] = self._pool()
+                self._replace(k)
                 if attempt:
                     raise
+            except TimeoutError:
+                log.error("the clip process %d drew for %g s; starting another", k, DRAW_SECONDS)
+                self._replace(k, kill=True)
+                raise
         raise AssertionError("unreachable")
+
+    def _replace(self, k: int, kill: bool = False) -> None:
+        """A new worker process ``k`` in place of the old one (killed first if ``kill``)."""
+        old = self._pools[k]
+        if kill:
+            for proc in list(getattr(old, "_processes", {}).values()):
+                proc.kill()
+        old.shutdown(wait=False, cancel_futures=True)
+        self._pools[k] = self._pool()
 
 
 def segment_digest(segment: Segment) -> str:

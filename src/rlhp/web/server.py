@@ -58,6 +58,7 @@ from rlhp.web.clips import (
     PRIORITY_POLICY,
     Clip,
     ClipRenderer,
+    check_processes,
 )
 from rlhp.web.guard import GuardedProtocol
 from rlhp.web.invitations import Invitations
@@ -147,6 +148,7 @@ class LabelServer:
             raise RlhpError(f"lease seconds must be positive, got {lease_seconds}")
         if render_ahead < 0:
             raise RlhpError(f"render-ahead must be at least 0, got {render_ahead}")
+        check_processes(clip_processes)
         if token is not None and not re.fullmatch(r"[A-Za-z0-9_\-.~]{8,256}", token):
             raise RlhpError("the token must be 8–256 characters of A–Z, a–z, 0–9, _ - . ~")
         self.run_dir = Path(run_dir)
