@@ -403,16 +403,11 @@ function layout(query) {
 }
 
 async function loadNext() {
+  // Only the latest call shows its pair (an undo while the next pair loads starts another).
+  const load = state.loads = (state.loads || 0) + 1;
+  const stale = () => load !== state.loads;
   enableAnswers(false);
   state.current = null;
-  state.ranking = [];
-  state.tieNext = false;
-  state.marks = [];
-  state.ratings = {};
-  state.drag = null;
-  state.corrections = [];
-  state.scrub = null;
-  state.focus = 0;
   const labeller = state.labeller;
   let response;
   // A pair whose clips are not drawn yet takes a moment: say why while the page waits.
@@ -426,11 +421,17 @@ async function loadNext() {
     response = await api("/api/next?labeller=" + encodeURIComponent(labeller));
   } catch (err) {
     clearTimeout(slow);
+    if (stale()) {
+      return;
+    }
     say("Cannot reach the run (" + err.message + "); trying again…", true);
     setTimeout(loadNext, RETRY_EMPTY_MS);
     return;
   }
   clearTimeout(slow);
+  if (stale()) {
+    return;
+  }
   if (response.status === 204) {
     for (const canvas of $("clips").querySelectorAll("figure > canvas:first-child")) {
       stop(canvas.id);
@@ -448,6 +449,9 @@ async function loadNext() {
   const query = await response.json();
   try {
     const loaded = await Promise.all(query.clips.map(loadClip));
+    if (stale()) {
+      return;
+    }
     const ids = layout(query);
     state.heard = {};
     state.playAfter = null;
@@ -455,10 +459,24 @@ async function loadNext() {
       show(id, query.clips[i], loaded[i], playFps(query.clips[i], query.asks));
     });
   } catch (err) {
+    if (stale()) {
+      return;
+    }
     say("Could not load the clips; trying again…", true);
     setTimeout(loadNext, RETRY_EMPTY_MS);
     return;
   }
+  if (stale()) {
+    return;
+  }
+  state.ranking = [];
+  state.tieNext = false;
+  state.marks = [];
+  state.ratings = {};
+  state.drag = null;
+  state.corrections = [];
+  state.scrub = null;
+  state.focus = 0;
   // The stopwatch: from the clips being shown to the answer (sent with it as seconds).
   state.current = Object.assign({ labeller, shownAt: performance.now() }, query);
   const heard = query.clips.some((clip) => clip.sound_url);
@@ -1431,10 +1449,10 @@ function keptMarks(current) {
 
 function restoreMarks(query) {
   const kept = state.restore;
-  state.restore = null;
   if (!kept || kept.query_id !== query.query_id) {
     return;
   }
+  state.restore = null;
   const at = new Map(query.clips.map((clip, position) => [clip.segment_id, position]));
   const placed = (items) => items.filter((item) => at.has(item.position)).map((item) =>
     Object.assign({}, item, { position: at.get(item.position) }));
