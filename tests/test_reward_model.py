@@ -162,8 +162,9 @@ def test_a_pessimistic_r_hat_is_the_members_mean_less_their_spread(output):
     spread = (plain.predict(obs, act) - fast) / 2.0
     assert spread.min() > 0 and spread.std() > 0
     np.testing.assert_allclose(spread, members.std(0), rtol=1e-4, atol=1e-5)
-    with pytest.raises(RlhpError, match="pessimism"):
-        RewardFitConfig(pessimism=-1.0).validate()
+    for bad in (-1.0, float("inf"), float("nan")):
+        with pytest.raises(RlhpError, match="pessimism"):
+            RewardFitConfig(pessimism=bad).validate()
 
 
 def test_uint8_observations_reach_the_network_unchanged():

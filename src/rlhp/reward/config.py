@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from rlhp.core.errors import RlhpError
@@ -83,7 +84,8 @@ class RewardFitConfig:
     )
 
     # The agent's r̂: the members' mean less this many of their standard deviations, so that a
-    # policy gains nothing from steps where the ensemble disagrees (0: the paper's mean).
+    # policy gains nothing from steps where the ensemble disagrees (0: the paper's mean). Its
+    # mean is then below 0 by λ × the mean spread; one member has no spread.
     pessimism: float = fixed(
         0.0,
         "the agent's r̂ is the ensemble's mean less this many of its members' standard "
@@ -96,7 +98,7 @@ class RewardFitConfig:
     def validate(self) -> None:
         """Raise RlhpError on settings that cannot work."""
         at_least("pretrain-epochs", self.pretrain_epochs, 1)
-        if not self.pessimism >= 0:
+        if not (math.isfinite(self.pessimism) and self.pessimism >= 0):
             raise RlhpError(f"reward pessimism must be 0 or more, got {self.pessimism}")
         if self.micro_batch is not None and self.micro_batch < 1:
             raise RlhpError(f"micro_batch must be positive, got {self.micro_batch}")
