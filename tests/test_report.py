@@ -376,3 +376,13 @@ def test_a_persons_time_is_measured_where_the_page_timed_it_and_modelled_elsewhe
     assert now.seconds == pytest.approx(2.5 + 4.0 + (4.0 + 2 * 2.0) + 2 * 2.0)
     assert answer_seconds(2, ["pairs", "moments", "ratings"]) == 12.0
     assert run_human_time(tmp_path / "nothing") is None
+    # A run archived without its store: its labels costed from its summary and config.
+    kept = tmp_path / "archived"
+    kept.mkdir()
+    (kept / "summary.json").write_text('{"labels_used": 117}')
+    (kept / "config.json").write_text('{"clips_per_query": 2, "feedback": "pairs,moments"}')
+    archived = run_human_time(kept)
+    assert (archived.measured, archived.modelled) == (0, 117)
+    assert archived.seconds == pytest.approx(117 * 8.0)
+    (kept / "config.json").write_text('{"clips_per_query": "two"}')
+    assert run_human_time(kept) is None

@@ -71,13 +71,15 @@ class HumanTime:
 
 
 def run_human_time(run_dir: str | Path) -> HumanTime | None:
-    """The person's time of every label in ``run_dir``'s store, or ``None`` without a store.
+    """The person's time of every label in ``run_dir``'s store; for a run kept without its
+    store (``rlhp archive``), its labels costed by the model from its config and summary;
+    ``None`` where neither says.
 
     Read-only: the store is not opened for writing (nor migrated), so a report never changes
     a run it reads; a store from before answers were timed is costed by the model alone."""
     path = Path(run_dir) / DB_NAME
     if not path.is_file():
-        return None
+        return _archived_human_time(Path(run_dir))
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=60.0)
     try:
         columns = {row[1] for row in con.execute("PRAGMA table_info(labels)")}
@@ -107,3 +109,19 @@ def run_human_time(run_dir: str | Path) -> HumanTime | None:
         total += answer_seconds(clips, str(asks).split(","))
         modelled += 1
     return HumanTime(total, measured_total, measured, modelled)
+
+
+def _archived_human_time(run_dir: Path) -> HumanTime | None:
+    """The cost model's time for an archived run's labels: its summary's ``labels_used``
+    answers to queries of its config's ``clips_per_query`` clips asking for its ``feedback``."""
+    try:
+        labels = json.loads((run_dir / "summary.json").read_text())["labels_used"]
+        config = json.loads((run_dir / "config.json").read_text())
+        clips = config.get("clips_per_query") or 2
+        feedback = config.get("feedback") or "pairs"
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if not (isinstance(labels, int) and isinstance(clips, int) and isinstance(feedback, str)):
+        return None
+    seconds = labels * answer_seconds(clips, feedback.split(","))
+    return HumanTime(seconds, 0.0, 0, labels)

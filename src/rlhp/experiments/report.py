@@ -689,7 +689,10 @@ def plot_score_vs_labels(
         if goal is not None:
             ax.axhline(goal, color="tab:red", ls=":", lw=1, label=f"goal {goal:g}")
         ax.set_xscale("log")
-        if human_time:
+        if human_time:  # each run's minutes, as numbers (no powers of ten)
+            minutes = sorted({float(f"{r['human_minutes_mean']:.2g}") for r in panel_rows})
+            ax.set_xticks(minutes, [f"{m:g}" for m in minutes])
+            ax.minorticks_off()
             ax.set_xlabel("a person's minutes for the labels")
         else:
             budgets = sorted({int(r["labels"]) for r in panel_rows})
