@@ -690,7 +690,10 @@ def plot_score_vs_labels(
             ax.axhline(goal, color="tab:red", ls=":", lw=1, label=f"goal {goal:g}")
         ax.set_xscale("log")
         if human_time:  # each run's minutes, as numbers (no powers of ten)
-            minutes = sorted({float(f"{r['human_minutes_mean']:.2g}") for r in panel_rows})
+            minutes: list[float] = []
+            for m in sorted(float(f"{r['human_minutes_mean']:.2g}") for r in panel_rows):
+                if not minutes or m >= 1.15 * minutes[-1]:  # no two labels on one spot
+                    minutes.append(m)
             ax.set_xticks(minutes, [f"{m:g}" for m in minutes])
             ax.minorticks_off()
             ax.set_xlabel("a person's minutes for the labels")
