@@ -177,6 +177,12 @@ def test_the_one_leg_judge_wants_the_front_leg_up_then_speed():
     up_slow, down_fast = cheetah(False, 0.5), cheetah(True, 3.0)
     assert judge.stage() == 0
     assert sum(judge(up_slow, down_fast) == "left" for _ in range(40)) >= 30
+    # A person does not prefer running backwards, even with the front leg up (the first rule
+    # alone taught that: the front leg a third down, backwards at 2.4 m/s).
+    forward = cheetah(False, 1.0)
+    forward.states[:6, 1] = -0.2  # the front leg down for 6 of 20 steps
+    assert view(forward, "HalfCheetah-v5").front_share == pytest.approx(0.3)
+    assert sum(judge(forward, cheetah(False, -2.5)) == "left" for _ in range(40)) >= 30
     judge.seen.extend([view(cheetah(False, 1.0), "HalfCheetah-v5")] * 200)
     assert judge.stage() == 1
     assert sum(judge(cheetah(False, 2.0), up_slow) == "left" for _ in range(40)) >= 30

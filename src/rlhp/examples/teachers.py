@@ -23,7 +23,9 @@ improves. Each teacher keeps the clips it has seen and judges in stages set by t
 
 *One leg* (the back leg carries; stage by how often the front leg touched in the last clips):
 
-1. the front leg is often down: the clip in which it touches less, then the faster one;
+1. the front leg is often down: the clip in which it touches less, then the faster one; a clip
+   that runs backwards loses as if its front leg touched for a tenth more of it per m/s (the
+   first rule alone taught a quick backward run with the front leg a third down);
 2. it is mostly up: the faster clip, a touch of the front leg costing as much as a third of
    the speed.
 
@@ -149,8 +151,8 @@ class OneLegJudge(_Judge):
         return 0 if front > 0.1 else 1
 
     def score(self, clip: ClipView, stage: int) -> float:
-        if stage == 0:  # keep the front leg up, then go forward
-            return -10 * clip.front_share + 0.1 * clip.speed
+        if stage == 0:  # keep the front leg up, then go forward; running backwards is wrong
+            return -10 * clip.front_share + 0.1 * clip.speed + 3 * min(clip.speed, 0.0)
         return clip.speed - 3 * clip.front_share * max(abs(clip.speed), 1.0)
 
 
