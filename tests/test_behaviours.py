@@ -183,6 +183,14 @@ def test_the_one_leg_judge_wants_the_front_leg_up_then_speed():
     forward.states[:6, 1] = -0.2  # the front leg down for 6 of 20 steps
     assert view(forward, "HalfCheetah-v5").front_share == pytest.approx(0.3)
     assert sum(judge(forward, cheetah(False, -2.5)) == "left" for _ in range(40)) >= 30
+    # Nor a cheetah on its back, its head on the ground (what the next run learned).
+    flipped = cheetah(False, 1.0)
+    flipped.states[:, 1], flipped.states[:, 2] = -0.5, np.pi
+    assert view(flipped, "HalfCheetah-v5").body_share == 1.0
+    assert view(flipped, "HalfCheetah-v5").front_share == 0.0
+    for stage in (0, 1):  # slower, on its back foot, beats faster on its head
+        slower = view(up_slow, "HalfCheetah-v5")
+        assert judge.score(slower, stage) > judge.score(view(flipped, "HalfCheetah-v5"), stage)
     judge.seen.extend([view(cheetah(False, 1.0), "HalfCheetah-v5")] * 200)
     assert judge.stage() == 1
     assert sum(judge(cheetah(False, 2.0), up_slow) == "left" for _ in range(40)) >= 30

@@ -25,7 +25,9 @@ improves. Each teacher keeps the clips it has seen and judges in stages set by t
 
 1. the front leg is often down: the clip in which it touches less, then the faster one; a clip
    that runs backwards loses as if its front leg touched for a tenth more of it per m/s (the
-   first rule alone taught a quick backward run with the front leg a third down);
+   first rule alone taught a quick backward run with the front leg a third down), and the
+   torso or head on the ground counts as the front leg down (the next run learned to creep
+   along on its body, neither leg carrying);
 2. it is mostly up: the faster clip, a touch of the front leg costing as much as a third of
    the speed.
 
@@ -62,6 +64,7 @@ class ClipView:
     landed: bool  # a turn of 330° or more in the air, then down on the foot, upright
     speed: float  # forward speed (m/s)
     front_share: float  # steps in which the front leg touched the ground (Half-Cheetah)
+    body_share: float = 0.0  # steps in which the torso or head touched it (Half-Cheetah)
 
 
 def _pitch_off_upright(pitch: np.ndarray) -> np.ndarray:
@@ -75,7 +78,9 @@ def view(segment: Any, env_id: str) -> ClipView:
     nq = (states.shape[1]) // 2
     if env_id.startswith("HalfCheetah"):
         front = np.mean([bool(t & {"fthigh", "fshin", "ffoot"}) for t in touching])
-        return ClipView(0.0, 0.0, 0.0, False, False, float(states[:, nq].mean()), float(front))
+        body = np.mean([bool(t & {"torso", "head"}) for t in touching])
+        speed = float(states[:, nq].mean())
+        return ClipView(0.0, 0.0, 0.0, False, False, speed, float(front), float(body))
     pitch = states[:, 2]
     airborne = np.array([not t for t in touching])
     turn = lean = 0.0
@@ -151,9 +156,12 @@ class OneLegJudge(_Judge):
         return 0 if front > 0.1 else 1
 
     def score(self, clip: ClipView, stage: int) -> float:
+        # The body on the ground (flipped, or sitting) is no run on a leg: as bad as the front
+        # leg down.
+        down = clip.front_share + clip.body_share
         if stage == 0:  # keep the front leg up, then go forward; running backwards is wrong
-            return -10 * clip.front_share + 0.1 * clip.speed + 3 * min(clip.speed, 0.0)
-        return clip.speed - 3 * clip.front_share * max(abs(clip.speed), 1.0)
+            return -10 * down + 0.1 * clip.speed + 3 * min(clip.speed, 0.0)
+        return clip.speed - 3 * down * max(abs(clip.speed), 1.0)
 
 
 _backflip = BackflipJudge("Hopper-v5")
