@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -94,6 +95,16 @@ def test_rlhp_evaluate_scores_a_run_by_a_measure(tmp_path, capsys):
         {"landed_backflips", "air_turns", "largest_air_turn_degrees", "airborne_share"}
     ] * 2
     assert result["measure"]["mean"]["landed_backflips"] == 0  # a 2,048-step policy
+    # The policy archived without its store (config and checkpoint) is re-scored the same.
+    kept = tmp_path / "kept"
+    (kept / "checkpoints").mkdir(parents=True)
+    shutil.copy(run / "config.json", kept)
+    for ckpt in (run / "checkpoints").iterdir():
+        (shutil.copytree if ckpt.is_dir() else shutil.copy)(ckpt, kept / "checkpoints" / ckpt.name)
+    assert main(["evaluate", str(kept), "--episodes", "2", "--json",
+                 "--measure", "rlhp.examples.behaviours:backflips"]) == 0  # fmt: skip
+    again = json.loads(capsys.readouterr().out)
+    assert again["episodes"] == result["episodes"]
     for bad, message in [("nope", "MODULE:FUNC"), ("rlhp.examples.behaviours:nothing",
                          "has no function"), ("json:dumps", "failed on an episode")]:  # fmt: skip
         assert main(["evaluate", str(run), "--episodes", "1", "--measure", bad]) == 2

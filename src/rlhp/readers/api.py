@@ -49,9 +49,12 @@ _CHECKPOINT = re.compile(r"step-(\d{10})")
 # Seeds that no run uses (its envs use seed + i, its evaluations seed + 100,000 + 1,000 k): where
 # ``rlhp evaluate``, ``rlhp video`` and the clips of --video-every start their episodes.
 def open_run(run_dir: str | Path) -> tuple[RunDir, TrainConfig]:
-    """The run directory and its saved config; :class:`RlhpError` if it is not a run."""
+    """The run directory and its saved config; :class:`RlhpError` if it is not a run. A run
+    kept without its store (its config and checkpoints: an archived policy) is one too, for
+    what needs no store (``rlhp evaluate``, ``rlhp video``, :func:`load`)."""
     rundir = RunDir(run_dir)
-    if not rundir.root.is_dir() or not rundir.is_run() or not rundir.config.exists():
+    kept = rundir.is_run() or rundir.checkpoints.is_dir()
+    if not rundir.root.is_dir() or not kept or not rundir.config.exists():
         raise RlhpError(f"{rundir.root} is not an rlhp run directory")
     try:
         cfg = TrainConfig.from_dict(json.loads(rundir.config.read_text()))
