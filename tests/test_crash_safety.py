@@ -64,7 +64,16 @@ def labels_in(run_dir: Path) -> set[tuple[int, str, str]]:
 
 def assert_all_gone(procs: list[psutil.Process], timeout: float = 15) -> None:
     _, alive = psutil.wait_procs(procs, timeout=timeout)
+    # A zombie has exited: it waits only for whoever adopted it to read its exit status.
+    alive = [p for p in alive if not _exited(p)]
     assert not alive, f"processes left behind: {alive}"
+
+
+def _exited(proc: psutil.Process) -> bool:
+    try:
+        return proc.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
 
 
 def finish(run_dir: Path) -> dict:
