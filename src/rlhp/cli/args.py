@@ -113,6 +113,15 @@ def add_trust_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trust", action="store_true", help=TRUST_HELP)
 
 
+def add_clip_processes_argument(p: argparse.ArgumentParser, default: int) -> None:
+    """``--clip-processes N``: of the commands that serve the labelling page."""
+    p.add_argument(
+        "--clip-processes", type=int, default=default, metavar="N",
+        help="labelling page: worker processes that draw clips, each one at a time (0: one "
+        f"thread of the page's process); default: {default}",
+    )  # fmt: skip
+
+
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """``RUN_DIR``, ``--checkpoint STEP`` and ``--trust``: of the commands that read a run."""
     p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory")

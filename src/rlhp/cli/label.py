@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from rlhp.cli.args import add_clip_processes_argument
 from rlhp.core.errors import RlhpError
 from rlhp.core.options import environment
 from rlhp.readers.api import open_run
@@ -36,11 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--lease-seconds", type=float, default=120.0,
         help="how long a pair stays with one labeller before it returns to the pool",
     )  # fmt: skip
-    p.add_argument(
-        "--clip-processes", type=int, default=CLIP_PROCESSES, metavar="N",
-        help="worker processes that draw clips, each one at a time (0: one thread of the "
-        f"page's process); default: {CLIP_PROCESSES}",
-    )  # fmt: skip
+    add_clip_processes_argument(p, CLIP_PROCESSES)
     p.add_argument(
         "--status", action="store_true",
         help="print the run's labelling status (labels, each labeller's count, agreement and "

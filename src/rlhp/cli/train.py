@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from rlhp.cli.args import add_config_options, add_trust_argument, values_given
+from rlhp.cli.args import (
+    add_clip_processes_argument,
+    add_config_options,
+    add_trust_argument,
+    values_given,
+)
 from rlhp.config import DEFAULT_ENV, DEFAULT_LABELS, DEFAULT_STEPS, TrainConfig
 from rlhp.loop.run import train
 from rlhp.web.clips import CLIP_PROCESSES
@@ -36,11 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--port", type=int, default=0, help="labelling server port; default: 0, any free one"
     )
-    p.add_argument(
-        "--clip-processes", type=int, default=CLIP_PROCESSES, metavar="N",
-        help="labelling page: worker processes that draw clips, each one at a time (0: one "
-        f"thread of the page's process); default: {CLIP_PROCESSES}",
-    )  # fmt: skip
+    add_clip_processes_argument(p, CLIP_PROCESSES)
     p.set_defaults(func=_train)
 
 

@@ -416,7 +416,7 @@ class ClipPainter:
         sheet, columns = sprite_sheet(frames)
         h, w = frames[0].shape[:2]
         digest = segment_digest(segment)
-        name = ClipRenderer.clip_name(_stored_id(segment), digest)
+        name = clip_name(_stored_id(segment), digest)
         clip = Clip(
             name=name,
             segment_id=_stored_id(segment),
@@ -515,7 +515,6 @@ class ClipRenderer:
         # painter's env, an OpenGL context, belongs to the thread that draws).
         self.env_id = env_id
         self.painter = ClipPainter(self.clips_dir, env_id, presets, size, max_frames, jpeg_quality)
-        self.processes = processes
         self._closing = threading.Event()
         self._lock = threading.Lock()
         self._jobs: dict[int, Future[Clip]] = {}
@@ -547,13 +546,6 @@ class ClipRenderer:
         return pool
 
     # -- cache ------------------------------------------------------------------------------
-
-    @staticmethod
-    def clip_name(segment_id: int, digest: str) -> str:
-        """The sprite's name: the segment's id and its content, so a reused id (a run directory
-        whose store was deleted and begun again) never shows, nor is served from a browser's
-        cache as, the clip of another segment."""
-        return f"segment-{int(segment_id)}-{digest[:DIGEST_CHARS]}.jpg"
 
     def cached(self, segment_id: int, digest: str | None = None) -> Clip | None:
         """The clip of a segment if it is already on disk (and, given the segment's
@@ -700,6 +692,13 @@ class ClipRenderer:
                 proc.kill()
         old.shutdown(wait=False, cancel_futures=True)
         self._pools[k] = self._pool()
+
+
+def clip_name(segment_id: int, digest: str) -> str:
+    """A sprite's name: the segment's id and its content, so a reused id (a run directory whose
+    store was deleted and begun again) never shows, nor is served from a browser's cache as,
+    the clip of another segment."""
+    return f"segment-{int(segment_id)}-{digest[:DIGEST_CHARS]}.jpg"
 
 
 def segment_digest(segment: Segment) -> str:

@@ -46,7 +46,7 @@ import uvicorn
 from rlhp.config import run_preset
 from rlhp.core.durable import atomic_write_text
 from rlhp.core.errors import RlhpError
-from rlhp.envs.presets import EnvPreset, get_preset
+from rlhp.envs.presets import get_preset
 from rlhp.reward.reliability import labeller_table
 from rlhp.store import Query, Store
 from rlhp.store.notices import Notices
@@ -260,10 +260,6 @@ class LabelServer:
         info = self.notices.info()
         return info.env_id if info else None
 
-    def _run_preset(self, env_id: str) -> EnvPreset:
-        """The preset the run made its envs with (:func:`rlhp.config.run_preset`)."""
-        return run_preset(self.run_dir, env_id)
-
     def action_choices(self) -> dict[str, Any] | None:
         """What a correction may name in this run: ``{"kind": "discrete", "names": [...]}``
         (an Atari game's action meanings, else ``action 0`` …) or ``{"kind": "continuous",
@@ -273,7 +269,7 @@ class LabelServer:
             env_id = self._env_id()
             if env_id is None:
                 return None
-            env = self._run_preset(env_id).make_env()
+            env = run_preset(self.run_dir, env_id).make_env()
             try:
                 self._action_choices = action_choices(env)
             finally:
