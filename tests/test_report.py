@@ -96,6 +96,23 @@ def test_a_peer_measured_on_another_task_version_does_not_move_the_scale(tmp_pat
     assert rows["imitation"]["normalised_score_mean"] == pytest.approx(0.25)
 
 
+def test_runs_without_the_correlation_column_get_no_correlation_figure(tmp_path: Path) -> None:
+    write_run(tmp_path, "a", [(100, 50.0), (200, 80.0)])
+    runs, _ = find_runs([tmp_path])
+    assert len(runs[0].curve) == 2 and len(runs[0].reward_curve) == 0
+    result = make_report([tmp_path], tmp_path / "report")
+    assert not any(p.name.startswith("reward_correlation") for p in result.figures)
+    # A curve with the column (empty where an evaluation had no r̂) is read where it has numbers.
+    run = write_run(tmp_path, "b", [(100, 50.0), (200, 80.0)])
+    (run / "evaluations.csv").write_text(
+        HEADER.strip() + ",reward_true_correlation\n100,0,50.0,0.0,1.0,\n200,0,80.0,0.0,1.0,0.25\n"
+    )
+    runs, _ = find_runs([run])
+    assert runs[0].reward_curve.tolist() == [[200.0, 0.25]]
+    result = make_report([tmp_path], tmp_path / "report")
+    assert (tmp_path / "report" / "reward_correlation.png").stat().st_size > 0
+
+
 def test_no_baseline_means_no_score(tmp_path: Path) -> None:
     write_run(tmp_path, "f0", [(0, 1.0), (100, 60.0)])
     row = make_report([tmp_path], tmp_path / "r").rows[0]
@@ -151,10 +168,18 @@ def test_report_of_real_runs(real_runs: Path, tmp_path: Path, capsys) -> None:
     runs, _ = find_runs([real_runs])
     assert {r.variant for r in runs} == {"true", "full"}
     assert all(len(r.curve) >= 2 for r in runs)
+    # r̂'s correlation on the policy's states, at each evaluation of the learned run only.
+    reward_curves = {r.variant: r.reward_curve for r in runs}
+    assert len(reward_curves["true"]) == 0
+    assert np.array_equal(
+        reward_curves["full"][:, 0], next(r for r in runs if r.variant == "full").curve[:, 0]
+    )
+    assert np.all(np.abs(reward_curves["full"][:, 1]) <= 1.0)
     out = tmp_path / "report"
     assert main(["report", str(real_runs), "--out", str(out), "--title", "tiny"]) == 0
     assert "2 runs; wrote" in capsys.readouterr().out
-    for name in ("learning_curves.png", "learning_curves.svg", "scores.csv", "scores.md"):
+    for name in ("learning_curves.png", "learning_curves.svg", "scores.csv", "scores.md",
+                 "reward_correlation.png"):  # fmt: skip
         assert (out / name).stat().st_size > 0
     assert (out / "learning_curves.svg").read_text().lstrip().startswith("<?xml")
     with (out / "scores.csv").open() as f:

@@ -27,10 +27,11 @@ from rlhp.config import TrainConfig
 from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import get_preset
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
-from rlhp.loop.evaluation import evaluate, random_policy
+from rlhp.loop.evaluation import EVAL_FIELDS, EvalLog, evaluate, evaluate_reward, random_policy
 from rlhp.loop.run import train
 from rlhp.reward import make_reward_model
 from rlhp.store import Store
+from rlhp.store.rundir import RunDir
 
 # Measured: at 4,000 steps and 20 labels r̂ was too weak for a fresh PPO to beat a random policy
 # in 16k steps (-1227 vs -1146); at 12,000 steps and 60 labels it beats it by ~400 (-738).
@@ -240,6 +241,56 @@ def test_a_sampled_evaluation_leaves_the_runs_own_draws_alone(pendulum):
     torch.manual_seed(123)
     evaluate(run.preset, lambda obs: run.predict(obs, deterministic=False), 2, 5)
     assert torch.equal(torch.rand(3), expected)
+
+
+def pendulum_reward(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Pendulum-v1's own reward, read from the observation before the step and the action."""
+    theta = np.arctan2(obs[:, 1], obs[:, 0])
+    torque = np.clip(actions[:, 0], -2.0, 2.0)
+    return -(theta**2 + 0.1 * obs[:, 2] ** 2 + 0.001 * torque**2)
+
+
+def test_the_reward_correlation_on_the_policys_states_reads_r_hat_against_the_true_reward():
+    preset = get_preset("Pendulum-v1")
+    policy = random_policy(preset, 3)
+    returns, same = evaluate_reward(preset, policy, 3, 7, pendulum_reward, 25)
+    assert same > 0.999  # r̂ is the true reward
+    # r̂ draws nothing: the returns are evaluate's, episode for episode.
+    assert np.array_equal(returns, evaluate(preset, random_policy(preset, 3), 3, 7))
+    _, opposite = evaluate_reward(
+        preset, random_policy(preset, 3), 3, 7, lambda o, a: -pendulum_reward(o, a), 25
+    )
+    assert opposite < -0.999
+    _, flat = evaluate_reward(
+        preset, random_policy(preset, 3), 3, 7, lambda o, a: np.zeros(len(a)), 25
+    )
+    assert np.isnan(flat)
+
+
+def test_a_learned_runs_curve_has_its_rewards_correlation_at_each_evaluation(pendulum):
+    with open(pendulum / "evaluations.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    values = [float(r["reward_true_correlation"]) for r in rows]
+    assert len(values) == 3 and all(-1.0 <= v <= 1.0 for v in values)
+    # A fit on 60 labels of Pendulum reads the true reward well on the policy's states.
+    assert values[-1] > 0.5
+    lines = (pendulum / "progress.jsonl").read_text().splitlines()
+    curve = [json.loads(line) for line in lines if '"true_return_mean"' in line]
+    assert [c["reward_true_correlation"] for c in curve][-3:] == values
+
+
+def test_a_curve_begun_before_the_correlation_column_keeps_its_columns(tmp_path):
+    rundir = RunDir(tmp_path)
+    old = EVAL_FIELDS[:5]
+    rundir.evaluations.write_text(",".join(old) + "\n" + "1000,5,-10.0,1.0,3.0\n")
+    log = EvalLog(rundir)
+    log.append({"env_steps": 2000, "labels_used": 9, "true_return_mean": -8.0,
+                "true_return_std": 0.5, "wall_seconds": 6.0, "reward_true_correlation": 0.7})  # fmt: skip
+    with open(rundir.evaluations) as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == old and [r["true_return_mean"] for r in rows] == ["-10.0", "-8.0"]
+    assert log.drop_after(1000) == 1
+    assert rundir.evaluations.read_text().splitlines() == [",".join(old), "1000,5,-10.0,1.0,3.0"]
 
 
 # -- status -------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ import json
 import math
 import textwrap
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,12 +88,15 @@ class RunRecord:
         summary: its ``summary.json``.
         variant: the variant name (from ``cell.json`` or ``summary.json``, else derived).
         curve: ``(env_steps, true_return_mean)`` rows of ``evaluations.csv``, sorted by step.
+        reward_curve: ``(env_steps, reward_true_correlation)`` rows, where a learned-reward run
+            recorded them: r̂ against the true reward on the states the policy then visited.
     """
 
     path: Path
     summary: dict[str, Any]
     variant: str
     curve: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    reward_curve: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def env(self) -> str:
@@ -171,8 +174,13 @@ def find_runs(dirs: Iterable[str | Path]) -> tuple[list[RunRecord], list[Path]]:
                 continue
             cell = _read_json(run_dir / "cell.json") or {}
             variant = str(cell.get("variant") or variant_of(summary))
+            evals = run_dir / "evaluations.csv"
             runs[run_dir] = RunRecord(
-                run_dir, summary, variant, read_curve(run_dir / "evaluations.csv")
+                run_dir,
+                summary,
+                variant,
+                read_curve(evals),
+                read_curve(evals, "reward_true_correlation"),
             )
         for csv_path in d.rglob("evaluations.csv"):
             if not (csv_path.parent / "summary.json").exists():
@@ -196,15 +204,16 @@ def rename_variants(runs: Sequence[RunRecord], renames: Mapping[str, str]) -> No
         run.variant = renames.get(run.variant, run.variant)
 
 
-def read_curve(path: Path) -> np.ndarray:
-    """``(env_steps, true_return_mean)`` rows of an ``evaluations.csv``; empty if missing."""
+def read_curve(path: Path, column: str = "true_return_mean") -> np.ndarray:
+    """``(env_steps, column)`` rows of an ``evaluations.csv`` where both are numbers; empty if
+    the file is missing."""
     if not path.exists():
         return np.zeros((0, 2))
     rows = []
     with path.open(newline="") as f:
         for row in csv.DictReader(f):
             try:
-                rows.append((float(row["env_steps"]), float(row["true_return_mean"])))
+                rows.append((float(row["env_steps"]), float(row[column])))
             except (KeyError, TypeError, ValueError):
                 continue
     curve = np.array(sorted(rows), dtype=float).reshape(-1, 2)
@@ -569,12 +578,20 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
     return head + "\n".join(lines) + "\n" + note
 
 
-def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> list[Path]:
+def plot_curves(
+    groups: Sequence[Group],
+    path_stem: Path,
+    title: str = "",
+    curve_of: Callable[[RunRecord], np.ndarray] = lambda run: run.curve,
+    ylabel: str = "true return",
+    random_line: bool = True,
+) -> list[Path]:
     """Learning curves (true return vs env steps), one panel per task, one line per group.
 
     The line is the mean over seeds, the band ± one standard deviation (a run's curve is
     interpolated onto the common evaluation steps of its group, within the steps it covers).
     The random policy's return is a dotted grey line. Writes ``path_stem.png`` and ``.svg``.
+    ``curve_of``, ``ylabel`` and ``random_line`` plot another of the runs' curves the same way.
     """
     import matplotlib
 
@@ -593,7 +610,7 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
     for ax, task in zip(axes.flat, tasks, strict=False):
         task_groups = [g for g in groups if g.task == task]
         for g in task_groups:
-            steps, mean, std = _mean_curve([r.curve for r in g.runs])
+            steps, mean, std = _mean_curve([curve_of(r) for r in g.runs])
             if steps.size == 0:
                 continue
             style: dict[str, Any] = {
@@ -606,12 +623,12 @@ def plot_curves(groups: Sequence[Group], path_stem: Path, title: str = "") -> li
             if len(g.runs) > 1:
                 ax.fill_between(steps, mean - std, mean + std, color=colours[g.line], alpha=0.18)
         random = _random_return([r for g in task_groups for r in g.runs])
-        if math.isfinite(random):
+        if random_line and math.isfinite(random):
             ax.axhline(random, color="grey", ls=":", lw=1, label="random policy")
         ax.set_title(f"{task[0]} ({task[1]:,} steps)", fontsize=10)
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.set_xlabel("env steps")
-        ax.set_ylabel("true return")
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     for ax in list(axes.flat)[len(tasks) :]:
@@ -744,7 +761,8 @@ def make_report(
 ) -> ReportResult:
     """Find the runs under ``dirs`` and write the figure and the score table into ``out``.
 
-    Writes ``learning_curves.png|.svg``, ``scores.csv`` and ``scores.md`` (per task, and over
+    Writes ``learning_curves.png|.svg`` (and ``reward_correlation.png|.svg`` where runs recorded
+    r̂'s correlation with the true reward at each evaluation), ``scores.csv`` and ``scores.md`` (per task, and over
     all tasks: ``aggregate.csv``), and ``scores_vs_labels.png|.svg`` and
     ``scores_vs_human_time.png|.svg`` (against a person's minutes for the labels:
     :mod:`rlhp.experiments.human_time`) where there are learned-reward runs; where a variant ran at two or more label budgets, the labels it needs
@@ -766,6 +784,16 @@ def make_report(
     out.mkdir(parents=True, exist_ok=True)
     groups = group_runs(runs)
     figures = plot_curves(groups, out / "learning_curves", title)
+    drifting = [g for g in groups if any(len(r.reward_curve) for r in g.runs)]
+    if drifting:
+        figures += plot_curves(
+            drifting,
+            out / "reward_correlation",
+            title,
+            curve_of=lambda run: run.reward_curve,
+            ylabel="r̂–r correlation, policy's states",
+            random_line=False,
+        )
     rows = score_table(groups, reps)
     aggregate = aggregate_table(groups, reps)
     figures += plot_score_vs_labels(rows, aggregate, out / "scores_vs_labels", goal)

@@ -11,12 +11,14 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from rlhp.core.layout import ObsLayout
 from rlhp.core.rng import seeded_draws
 from rlhp.envs.observations import batch_size
 from rlhp.envs.presets import EnvPreset
 from rlhp.store.rundir import RunDir
 
 Policy = Callable[[np.ndarray], np.ndarray]
+RewardFn = Callable[[Any, np.ndarray], np.ndarray]
 
 
 def evaluate(preset: EnvPreset, policy: Policy, n_episodes: int, seed: int) -> np.ndarray:
@@ -68,6 +70,45 @@ def evaluate_episodes(
     return play_episodes(preset, policy, n_episodes, seed)[:2]
 
 
+def evaluate_reward(
+    preset: EnvPreset,
+    policy: Policy,
+    n_episodes: int,
+    seed: int,
+    reward_fn: RewardFn,
+    segment_steps: int,
+) -> tuple[np.ndarray, float]:
+    """:func:`evaluate`'s returns, and how well r̂ describes the states the policy visits now:
+    the Pearson correlation of r̂'s and the true reward's sums over the episodes' consecutive
+    ``segment_steps``-step pieces (NaN where either does not vary). The paper's account of the
+    offline reward model's failure (§3.3) is this number falling as the policy moves away from
+    the states that were labelled. ``reward_fn`` draws no random numbers, so the returns are
+    :func:`evaluate`'s exactly."""
+    venv = DummyVecEnv([preset.make_env for _ in range(n_episodes)])
+    layout = ObsLayout.of(venv.observation_space)
+    pieces: list[tuple[float, float]] = []
+    try:
+        with seeded_draws(seed):
+            returns, _, steps = _play(
+                venv, policy, preset.horizon, seed, reward=(reward_fn, layout)
+            )
+    finally:
+        venv.close()
+    size = max(1, int(segment_steps))
+    for mine in steps:
+        learned = np.array([r_hat for _, r_hat, _ in mine], dtype=np.float64)
+        true = np.array([r for _, _, r in mine], dtype=np.float64)
+        for start in range(0, len(mine) - size + 1, size):
+            pieces.append((learned[start : start + size].sum(), true[start : start + size].sum()))
+    return returns, _correlation(np.array(pieces).reshape(-1, 2))
+
+
+def _correlation(pairs: np.ndarray) -> float:
+    if len(pairs) < 3 or pairs[:, 0].std() == 0 or pairs[:, 1].std() == 0:
+        return float("nan")
+    return float(np.corrcoef(pairs[:, 0], pairs[:, 1])[0, 1])
+
+
 def play_episodes(
     preset: EnvPreset, policy: Policy, n_episodes: int, seed: int, record: bool = False
 ) -> tuple[np.ndarray, np.ndarray | None, list[Episode]]:
@@ -99,8 +140,15 @@ def play_episodes(
 
 
 def _play(
-    venv: DummyVecEnv, policy: Policy, horizon: int, seed: int, record: bool = False
+    venv: DummyVecEnv,
+    policy: Policy,
+    horizon: int,
+    seed: int,
+    record: bool = False,
+    reward: tuple[RewardFn, ObsLayout | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None, list[list[tuple[Any, Any, float]]]]:
+    """Returns, success, and per env and step (while its first game lasts) with ``record``
+    ``(render state, action, true reward)``, with ``reward`` ``(None, r̂, true reward)``."""
     venv.seed(seed)
     obs: Any = venv.reset()
     returns = np.zeros(venv.num_envs)
@@ -110,7 +158,15 @@ def _play(
     told = False
     for _ in range(horizon):
         actions = policy(obs)
+        if reward is not None:
+            reward_fn, layout = reward
+            rows = obs if layout is None else layout.flatten(obs)
+            r_hat = np.asarray(reward_fn(rows, np.asarray(actions)), dtype=np.float64)
         obs, _, dones, infos = venv.step(actions)
+        if reward is not None:
+            for i, info in enumerate(infos):
+                if playing[i]:
+                    steps[i].append((None, float(r_hat[i]), float(info["true_reward"])))
         if record:
             for i, info in enumerate(infos):
                 if playing[i]:
@@ -135,7 +191,14 @@ def random_policy(preset: EnvPreset, seed: int) -> Policy:
     return lambda obs: np.stack([space.sample() for _ in range(batch_size(obs))])
 
 
-EVAL_FIELDS = ["env_steps", "labels_used", "true_return_mean", "true_return_std", "wall_seconds"]
+EVAL_FIELDS = [
+    "env_steps",
+    "labels_used",
+    "true_return_mean",
+    "true_return_std",
+    "wall_seconds",
+    "reward_true_correlation",
+]
 
 
 class EvalLog:
@@ -145,15 +208,21 @@ class EvalLog:
         self.csv = rundir.evaluations
         self.jsonl = rundir.progress
 
-    def append(self, row: dict[str, float | int]) -> None:
+    def append(self, row: dict[str, float | int | None]) -> None:
         new = not self.csv.exists()
+        fields = EVAL_FIELDS if new else self._header()
         with open(self.csv, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
+            # A curve begun before a column was added keeps its own columns.
+            writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
             if new:
                 writer.writeheader()
             writer.writerow(row)
         with open(self.jsonl, "a") as fh:
             fh.write(json.dumps(row) + "\n")
+
+    def _header(self) -> list[str]:
+        with open(self.csv, newline="") as fh:
+            return next(csv.reader(fh), None) or EVAL_FIELDS
 
     def reset(self) -> None:
         for path in (self.csv, self.jsonl):
@@ -167,8 +236,9 @@ class EvalLog:
             return None
         with open(self.csv, newline="") as fh:
             rows = [r for r in csv.DictReader(fh) if int(r["env_steps"]) <= env_steps]
+        fields = self._header()
         with open(self.csv, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
+            writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(rows)
         return len(rows)

@@ -50,7 +50,7 @@ from rlhp.loop.callbacks import (
 from rlhp.loop.checkpoints import Checkpoints, RunState
 from rlhp.loop.consumers import PerStepReward, ReplayRelabel, RewardConsumer
 from rlhp.loop.coordination import AsyncCoordinator, Coordinator, RunParts, SyncCoordinator
-from rlhp.loop.evaluation import EvalLog, evaluate, random_policy
+from rlhp.loop.evaluation import EvalLog, evaluate, evaluate_reward, random_policy
 from rlhp.loop.parts import label_schedule
 from rlhp.loop.plan import Plan, plan_run
 from rlhp.loop.progress_bar import ProgressBar
@@ -314,7 +314,14 @@ class Run:
         seed = eval_seed(self.cfg.seed, self.state.evals)
         self.bar.waiting(f"evaluating on the true reward: {episodes} episodes")
         started = time.time()
-        returns = evaluate(self.preset, self.act, episodes, seed)
+        correlation = None
+        if self.model is not None and self.learned:
+            returns, r = evaluate_reward(
+                self.preset, self.act, episodes, seed, self.model.predict, self.preset.segment_steps
+            )
+            correlation = None if np.isnan(r) else round(r, 4)
+        else:
+            returns = evaluate(self.preset, self.act, episodes, seed)
         self.state.eval_seconds += time.time() - started
         self.state.evals += 1
         labels = self.store.count_labels() if self.learned else 0
@@ -325,9 +332,14 @@ class Run:
                 "true_return_mean": float(returns.mean()),
                 "true_return_std": float(returns.std()),
                 "wall_seconds": round(self._wall(), 2),
+                # r̂ against the true reward on the states this policy visits.
+                "reward_true_correlation": correlation,
             }
         )
-        self._log_scalars({"eval/true_return": float(returns.mean())})
+        scalars = {"eval/true_return": float(returns.mean())}
+        if correlation is not None:
+            scalars["eval/reward_true_correlation"] = correlation
+        self._log_scalars(scalars)
         self.bar.update(
             labels=labels if self.learned else None, true_return=round(float(returns.mean()), 1)
         )
