@@ -304,6 +304,41 @@ def test_a_crowd_of_five_finds_its_three_bad_members_and_learns_from_the_flipper
     assert order[True] > order[False] + 0.05 and order[True] > 0.8, order
 
 
+@pytest.mark.slow
+def test_a_crowds_first_fit_is_refitted_with_the_confusions_it_estimated(tmp_path, monkeypatch):
+    """Before its first fit a crowd's bad members count as the paper's teacher; fitting again with
+    the estimated confusions (EM over r̂ and the confusions) gives a first r̂ that orders the
+    clips better, and a flipper seen as one."""
+    import rlhp.reward.fitting as fitting
+
+    env = get_preset("Pendulum-v1").make_env()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    segments = [step_segment(env, 20, env_step=20 * k) for k in range(200)]
+    env.close()
+    true = np.array([s.true_return for s in segments])
+    first = {}
+    for settle in (0, fitting.CROWD_SETTLE_FITS):
+        monkeypatch.setattr(fitting, "CROWD_SETTLE_FITS", settle)
+        crowd = make_teacher("crowd:oracle,oracle,random,flip,left", np.random.default_rng(1))
+        rng = np.random.default_rng(101)
+        with Store(tmp_path / str(settle)) as store:
+            ids = store.add_segments(segments)
+            store.add_queries([tuple(rng.choice(ids, 2, replace=False)) for _ in range(175)],
+                              None, "random", 0)  # fmt: skip
+            answer_pending(store, crowd)
+            torch.manual_seed(0)
+            model = make_reward_model(env.observation_space, env.action_space, RewardFitConfig())
+            (tmp_path / f"m{settle}").mkdir()
+            fitter = RewardFitter(store, model, tmp_path / f"m{settle}", 1 / np.e, seed=1)
+            fitter.fit_and_publish(epochs=200, max_steps=600)
+            corr = np.corrcoef(model.predicted_returns(segments), true)[0, 1]
+            first[settle] = (corr, sum(fitter.confusion["flip-4"]))
+    (plain, plain_flip), (settled, settled_flip) = first[0], first[fitting.CROWD_SETTLE_FITS]
+    assert settled > plain + 0.1 and settled > 0.7, first
+    assert settled_flip < plain_flip, first  # α + β of the flipper: lower is nearer the truth, 0
+
+
 def test_gold_answers_are_marked_checked_and_shown(tmp_path, capsys):
     from rlhp.cli import main
 

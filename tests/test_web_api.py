@@ -991,6 +991,46 @@ def test_an_unrenderable_query_is_asked_again_not_waited_for(run_dir: Path) -> N
         assert store.count_queries() == 4 and store.count_showable_queries() == 3
 
 
+def test_people_labelling_are_asked_for_pairs_ahead_of_the_schedule_up_to_the_budget(
+    tmp_path: Path,
+) -> None:
+    """A crowd takes a round's queries in seconds: while people label, the asking step keeps
+    ``ask_ahead`` open pairs for each of them, beyond what the schedule has due, never past the
+    budget; with nobody labelling, or ``ask_ahead`` 0, it keeps to the schedule."""
+    from rlhp.feedback.asking import Asker
+    from rlhp.feedback.queries import QueryMaker
+    from rlhp.feedback.schedule import LabelSchedule
+    from rlhp.feedback.selection import make_selector
+
+    make_run(tmp_path, n_segments=12, n_queries=3)
+    with Store(tmp_path, create=False) as store:
+        maker = QueryMaker(store, make_selector("random"), 10, 2000, np.random.default_rng(0))
+        schedule = LabelSchedule(3, 10**6, initial_fraction=1.0)  # 3 due, and no more for long
+
+        def asker(budget: int, ahead: int) -> Asker:
+            return Asker(store, maker, schedule, budget, 2000, None, ask_ahead=ahead)
+
+        assert asker(40, 2).step(10, None) == 3 and store.count_queries() == 3  # nobody labels
+        first = store.pending_queries()
+        store.add_label(first[0].id, Judgement.from_answer("left"), "ann")
+        assert store.lease_query("bob", 60) is not None  # bob has a pair in front of him
+        assert store.people_labelling(60) == 2
+        asker(40, 0).step(10, None)
+        assert store.count_queries() == 3  # the schedule alone
+        asker(40, 2).step(10, None)
+        assert store.count_open_queries() == 4 and store.count_queries() == 5  # 2 for each
+        asker(40, 2).step(10, None)
+        assert store.count_queries() == 5  # enough open: nothing more
+        asker(6, 5).step(10, None)
+        assert store.count_queries() == 6  # 10 wanted open, the budget allows one more
+        # A synthetic teacher answers as asked: nothing ahead (oracle answers them all).
+        from rlhp.feedback.teachers import make_teacher
+
+        teacher = make_teacher("oracle", np.random.default_rng(0))
+        Asker(store, maker, schedule, 40, 2000, teacher, ask_ahead=2).step(10, None)
+        assert store.count_queries() == 6 and store.count_open_queries() == 0
+
+
 def test_an_invited_labeller_sees_only_their_own_standing(run_dir: Path, capsys) -> None:
     ann_token, server = _ann_and_client(run_dir, capsys)
     client = Client(server)

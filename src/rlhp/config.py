@@ -239,6 +239,12 @@ class TrainConfig:
         kind="int",
         default_text="never pause",
     )
+    ask_ahead: int = option(
+        2,
+        "--teacher human: unanswered pairs kept for each person labelling, asked ahead of the "
+        "schedule (up to the budget); 0 keeps to the schedule",
+        kind="int",
+    )
     # Off keeps the paper's method, where r̂ is applied per step only.
     relabel_replay: bool = option(
         False, "sac: give the whole replay buffer each new r̂ (PEBBLE)", kind="switch"
@@ -363,6 +369,7 @@ class TrainConfig:
             )
         at_least("label-window", self.label_window, 1)
         at_least("max-label-lag", self.max_label_lag, 0)
+        at_least("ask-ahead", self.ask_ahead, 0)
         if self.device not in DEVICES:
             raise RlhpError(f"unknown --device {self.device!r}; choose from {', '.join(DEVICES)}")
         if not 2 <= self.clips_per_query <= 6:

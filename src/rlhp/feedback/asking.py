@@ -14,6 +14,9 @@ from rlhp.feedback.teachers import Crowd, Teacher
 from rlhp.reward import RewardModel
 from rlhp.store import Store
 
+# Someone who answered or held a pair this recently is labelling now.
+LABELLING_SECONDS = 60.0
+
 
 class Asker:
     """Asks for the labels the schedule wants by now.
@@ -25,6 +28,10 @@ class Asker:
         labels_budget: the whole budget (due once the policy is done).
         pool_size: recent segments kept for queries; older unused ones are pruned.
         teacher: answers at once; ``None`` for people on the web page.
+        ask_ahead: with people (``teacher`` ``None``), the unanswered queries kept for each
+            person labelling now, asked ahead of the schedule up to the budget: a crowd takes a
+            round's queries in seconds, and would then wait for the next round. 0: the
+            schedule alone.
     """
 
     def __init__(
@@ -35,6 +42,7 @@ class Asker:
         labels_budget: int,
         pool_size: int,
         teacher: Teacher | Crowd | None,
+        ask_ahead: int = 0,
     ) -> None:
         self.store = store
         self.maker = maker
@@ -42,6 +50,7 @@ class Asker:
         self.labels_budget = labels_budget
         self.pool_size = pool_size
         self.teacher = teacher
+        self.ask_ahead = ask_ahead
 
     def due(self, env_step: int, final: bool = False) -> int:
         """Labels that should have been asked for by ``env_step`` (all of them when final)."""
@@ -54,7 +63,14 @@ class Asker:
         answer, and return how many labels are due."""
         due = self.due(env_step, final)
         # A query whose clips cannot be shown is asked again, as another (its labels never come).
-        missing = due - self.store.count_showable_queries()
+        showable = self.store.count_showable_queries()
+        missing = due - showable
+        if self.teacher is None and self.ask_ahead > 0:
+            people = self.store.people_labelling(LABELLING_SECONDS)
+            short = self.ask_ahead * people - self.store.count_open_queries()
+            if short > 0:
+                missing = max(missing, min(self.labels_budget - showable, short))
+                min_batch = 1  # people are waiting
         if missing >= max(1, min_batch):
             self.maker.make_queries(missing, model, env_step)
             # Pruning keeps the newest pool_size segments, which are all the pool ever reads.

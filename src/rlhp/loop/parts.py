@@ -69,7 +69,7 @@ def make_asker(
         cfg.answers_per_query,
         parse_feedback(cfg.feedback),
     )
-    return Asker(store, maker, schedule, cfg.labels, cfg.pool_size, teacher)
+    return Asker(store, maker, schedule, cfg.labels, cfg.pool_size, teacher, cfg.ask_ahead)
 
 
 def make_fitter(

@@ -247,6 +247,16 @@ class LabelTable(QueryTable):
         )
         return {str(r["labeller"]): int(r["n"]) for r in rows}
 
+    def people_labelling(self, seconds: float) -> int:
+        """How many labellers answered in the last ``seconds`` or hold a pair now (a lease)."""
+        now = time.time()
+        rows = self._read(
+            "SELECT COUNT(DISTINCT labeller) AS n FROM (SELECT labeller FROM labels WHERE "
+            "created>? UNION SELECT labeller FROM leases WHERE expires>?)",
+            (now - float(seconds), now),
+        )
+        return int(rows[0]["n"])
+
     def count_labels_by(self, labeller: str) -> int:
         """How many labels ``labeller`` has given."""
         rows = self._read("SELECT COUNT(*) AS n FROM labels WHERE labeller=?", (labeller,))

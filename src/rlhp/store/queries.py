@@ -177,6 +177,11 @@ class QueryTable(StoreBase):
         """Queries asked, less those whose clips could not be shown."""
         return self.count_queries() - len(self.unshowable_queries())
 
+    def count_open_queries(self) -> int:
+        """Queries still waiting for answers, less those whose clips could not be shown."""
+        rows = self._read("SELECT id FROM queries WHERE status='pending'")
+        return len({int(r["id"]) for r in rows} - self.unshowable_queries())
+
     def count_queries(self, status: str | None = None) -> int:
         if status is None:
             return int(self._read("SELECT COUNT(*) AS n FROM queries")[0]["n"])
