@@ -12,7 +12,8 @@ had to wait.
 
     python benchmarks/live_crowd.py --labellers 16 --seconds 60 --beside --clip-processes 2
 
-writes ``live_crowd-p{processes}-think{think}.json`` in ``--out``.
+writes ``live_crowd-p{processes}-think{think}.json`` in ``--out`` (``-ahead{K}`` added where
+``--ask-ahead`` is given: the run's unanswered pairs kept per person labelling).
 """
 
 from __future__ import annotations
@@ -124,6 +125,8 @@ def main() -> int:
     ap.add_argument("--think", type=float, default=0.0, help="seconds before each answer")
     ap.add_argument("--beside", action="store_true", help="another training run beside it")
     ap.add_argument("--clip-processes", type=int, default=2, help="the page's drawing processes")
+    ap.add_argument("--ask-ahead", type=int, default=None,
+                    help="the run's --ask-ahead (default: the run's own)")  # fmt: skip
     ap.add_argument("--out", default="benchmarks/results")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="rlhp-live-crowd-"))
@@ -133,7 +136,8 @@ def main() -> int:
         run = subprocess.Popen(
             [sys.executable, "-m", "rlhp.cli", "train", "--env", args.env, "--teacher", "human",
              "--steps", "1000000", "--run-dir", str(work / "run"), "--no-progress",
-             "--clip-processes", str(args.clip_processes)],
+             "--clip-processes", str(args.clip_processes),
+             *([] if args.ask_ahead is None else ["--ask-ahead", str(args.ask_ahead)])],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
         )  # fmt: skip
         procs.append(run)
@@ -165,6 +169,7 @@ def main() -> int:
                 p.kill()
     times = [t for p in people for t in p.next_pair]
     served = [t for p in people for t in p.served]
+    later = [t for p in people for t in p.next_pair[1:]]
     answers = sum(len(p.acknowledged) for p in people)
     errors = [e for p in people for e in p.errors]
     result = {
@@ -179,18 +184,22 @@ def main() -> int:
         "think_seconds": args.think,
         "beside": args.beside,
         "clip_processes": args.clip_processes,
+        "ask_ahead": args.ask_ahead,
         "next_pair": percentiles(times) if times else None,
         "next_pair_under_1s": float(np.mean(np.asarray(times) < 1.0)) if times else None,
         # The same, of the requests that found a pair waiting: the page's own latency, without
         # the time the run took to ask for more.
         "next_pair_served": percentiles(served) if served else None,
         "next_pair_served_under_1s": float(np.mean(np.asarray(served) < 1.0)) if served else None,
+        # Each labeller's pairs after their first (the first waits for the page's first clips).
+        "next_pair_after_first": percentiles(later) if later else None,
         "answers": answers,
         "answers_per_second": round(answers / elapsed, 2),
         "waits": sum(p.waits for p in people),
         "errors": errors[:10],
     }
-    name = f"live_crowd-p{args.clip_processes}-think{args.think:g}.json"
+    name = f"live_crowd-p{args.clip_processes}-think{args.think:g}"
+    name += ("" if args.ask_ahead is None else f"-ahead{args.ask_ahead}") + ".json"
     write_result(Path(args.out) / name, result)
     print(json.dumps(result, indent=1))
     return 1 if errors else 0

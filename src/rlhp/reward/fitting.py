@@ -32,7 +32,7 @@ RATING_WINDOW = 4
 # or until no labeller's α or β moves by more than CROWD_SETTLED. On random Pendulum clips and a
 # crowd of five (two careful, one at random, one flipping, one always left; 175 answers), r̂'s
 # correlation with the true return after the first fit went from 0.46 / 0.36 / 0.42 (3 seeds) to
-# 0.54 / 0.84 / 0.64 with two more fits and 0.78 / 0.91 with five.
+# 0.54 / 0.84 / 0.64 with two more fits and 0.78 / 0.91 / 0.76 with five.
 CROWD_SETTLE_FITS = 5
 CROWD_SETTLED = 0.02
 

@@ -67,6 +67,10 @@ log = logging.getLogger(__name__)
 
 # A labeller who asked for a pair this recently is labelling now (render ahead for them).
 ACTIVE_SECONDS = 60.0
+# Pending pairs kept drawn before anyone asks: a group who open the page together each find a
+# pair (16 people arriving at once on a Pendulum run waited up to 3.6 s for the first clips
+# with 2 drawn ahead; benchmarks/live_crowd.py). A run waits for its first labels anyway.
+RENDER_AHEAD = 16
 
 STATIC_DIR = Path(__file__).parent / "static"
 INSTRUCTIONS_FILE = "instructions.md"
@@ -138,7 +142,7 @@ class LabelServer:
         port: int = 0,
         token: str | None = None,
         lease_seconds: float = 120.0,
-        render_ahead: int = 2,
+        render_ahead: int = RENDER_AHEAD,
         clip_size: int = 256,
         max_frames: int = 60,
         policy_clip_seconds: float = 30.0,
