@@ -534,27 +534,28 @@ def beating(run_dir: Path, worker: str) -> bool:
 
 @pytest.mark.slow
 def test_a_worker_busy_in_a_long_batch_keeps_beating(tmp_path):
-    """The labeller answers the first labels in one go: with a teacher that takes 0.4 s an
-    answer, 15 answers keep its loop busy for 6 s, three times the heartbeat limit. It beats
-    from a thread of its own meanwhile, so it is not taken for hung. (Five labels after those
-    15: each later one costs 0.4 s more of the test.)"""
+    """The labeller answers the first labels in one go: with a teacher that takes 0.5 s an
+    answer, 24 answers keep its loop busy for 12 s, three times the heartbeat limit (4 s: the
+    workers run at a lower priority, and with 2 s a loaded machine once starved a beat). It
+    beats from a thread of its own meanwhile, so it is not taken for hung. (Two labels after
+    those 24: each later one costs 0.5 s more of the test.)"""
     (tmp_path / "slow_teacher.py").write_text(
         "import time\n\n"
         "def judge(left, right):\n"
-        "    time.sleep(0.4)\n"
+        "    time.sleep(0.5)\n"
         "    return float(left.true_rewards.sum() - right.true_rewards.sum())\n"
     )
     proc = subprocess.run(
         [sys.executable, "-m", "rlhp.cli", "train", "--env", "Pendulum-v1", "--steps", "3000",
-         "--labels", "20", "--initial-labels", "15", "--eval-every", "3000", "--no-progress",
+         "--labels", "26", "--initial-labels", "24", "--eval-every", "3000", "--no-progress",
          "--teacher", f"python:{tmp_path / 'slow_teacher.py'}:judge",
          "--run-dir", str(tmp_path / "run")],
         capture_output=True, text=True, timeout=600,
-        env={**os.environ, "RLHP_HEARTBEAT_SECONDS": "2"},
+        env={**os.environ, "RLHP_HEARTBEAT_SECONDS": "4"},
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "sent no heartbeat" not in proc.stderr, proc.stderr[-2000:]
-    assert json.loads((tmp_path / "run" / "summary.json").read_text())["labels_used"] == 20
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["labels_used"] == 26
 
 
 def test_the_page_is_alive_only_while_it_answers_http(tmp_path):
