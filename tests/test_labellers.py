@@ -308,7 +308,7 @@ def test_a_crowd_of_five_finds_its_three_bad_members_and_learns_from_the_flipper
 def test_a_crowds_first_fit_is_refitted_with_the_confusions_it_estimated(tmp_path, monkeypatch):
     """Before its first fit a crowd's bad members count as the paper's teacher; fitting again with
     the estimated confusions (EM over r̂ and the confusions) gives a first r̂ that orders the
-    clips better, and a flipper seen as one."""
+    clips better, and a flipper seen as one, than one fit given as many gradient steps."""
     import rlhp.reward.fitting as fitting
 
     env = get_preset("Pendulum-v1").make_env()
@@ -331,7 +331,8 @@ def test_a_crowds_first_fit_is_refitted_with_the_confusions_it_estimated(tmp_pat
             model = make_reward_model(env.observation_space, env.action_space, RewardFitConfig())
             (tmp_path / f"m{settle}").mkdir()
             fitter = RewardFitter(store, model, tmp_path / f"m{settle}", 1 / np.e, seed=1)
-            fitter.fit_and_publish(epochs=200, max_steps=600)
+            fits = 1 if settle else 1 + fitting.CROWD_SETTLE_FITS  # as many steps, at most
+            fitter.fit_and_publish(epochs=200 * fits, max_steps=600 * fits)
             corr = np.corrcoef(model.predicted_returns(segments), true)[0, 1]
             first[settle] = (corr, sum(fitter.confusion["flip-4"]))
     (plain, plain_flip), (settled, settled_flip) = first[0], first[fitting.CROWD_SETTLE_FITS]

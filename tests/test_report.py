@@ -16,6 +16,7 @@ from rlhp.core.errors import RlhpError
 from rlhp.experiments.report import (
     TABLE_COLUMNS,
     find_runs,
+    improvement,
     intervals,
     make_report,
     score_panels,
@@ -83,6 +84,32 @@ def test_normalised_score_by_hand(tmp_path: Path) -> None:
     md = result.table_md.read_text()
     assert "| Task-v0 | 100 | full | 700 | 2 | 70.0 ± 10.0 | 0.60 ± 0.10 |" in md
     assert all(p.exists() and p.stat().st_size > 1000 for p in result.figures)
+
+
+def test_the_probability_that_the_full_method_does_better_by_hand(tmp_path: Path, capsys) -> None:
+    true = {"reward": "true", "labels_budget": 0, "reward_val_accuracy": None}
+    write_run(tmp_path, "t0", [(0, 10.0), (100, 110.0)], **true)
+    for seed, final in enumerate((60.0, 80.0, 90.0)):  # scores 0.5, 0.7, 0.8
+        write_run(tmp_path, f"f{seed}", [(0, 10.0), (100, final)], seed=seed)
+    for seed, final in enumerate((70.0, 40.0, 30.0)):  # 0.6, 0.3, 0.2
+        write_run(tmp_path, f"o{seed}", [(0, 10.0), (100, final)], seed=seed,
+                  ablation="no-online-queries")  # fmt: skip
+    # Of the 9 pairs of runs the full method wins 8 (0.5 loses to 0.6).
+    assert improvement([0.5, 0.7, 0.8], [0.6, 0.3, 0.2])[0] == pytest.approx(8 / 9)
+    assert improvement([1.0, 2.0], [2.0, 3.0])[0] == pytest.approx(0.5 / 4)  # a tie is half
+    p, low, high = improvement([0.5, 0.7, 0.8], [0.6, 0.3, 0.2], reps=2000)
+    assert 0.0 <= low <= p <= high == 1.0
+    result = make_report([tmp_path], tmp_path / "r", versus="full")
+    md = result.table_md.read_text()
+    assert "### Probability that full does better" in md
+    line = next(x for x in md.splitlines() if "no-online-queries |" in x and "0.89 [" in x)
+    assert line.startswith("| Task-v0 | 100 | 700 labels | 700 labels, no-online-queries |")
+    with (tmp_path / "r" / "improvement.csv").open() as f:
+        assert [r["other"] for r in csv.DictReader(f)] == ["700 labels, no-online-queries"]
+    with pytest.raises(RlhpError, match="--versus nothing: no runs of that variant"):
+        make_report([tmp_path], tmp_path / "r2", versus="nothing")
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "r3"), "--versus", "full"]) == 0
+    assert "Probability that full does better" in capsys.readouterr().out
 
 
 @pytest.mark.slow

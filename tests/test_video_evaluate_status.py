@@ -267,6 +267,27 @@ def test_the_reward_correlation_on_the_policys_states_reads_r_hat_against_the_tr
     assert np.isnan(flat)
 
 
+def test_a_reward_model_read_at_evaluation_leaves_a_sampling_policys_draws_alone():
+    import torch
+
+    preset = get_preset("Pendulum-v1")
+    env = preset.make_env()
+    model = make_reward_model(env.observation_space, env.action_space, TrainConfig().fit)
+    env.close()
+
+    def sampling(obs: np.ndarray) -> np.ndarray:  # draws from torch, as a sampled policy does
+        return (torch.rand(len(obs), 1) * 4 - 2).numpy()
+
+    expected = evaluate(preset, sampling, 2, 5)
+    returns, r = evaluate_reward(preset, sampling, 2, 5, model.predict, 25)
+    assert np.array_equal(returns, expected) and -1.0 <= r <= 1.0
+
+    def drawing(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:  # what must not happen
+        return torch.rand(len(obs)).numpy()
+
+    assert not np.array_equal(evaluate_reward(preset, sampling, 2, 5, drawing, 25)[0], expected)
+
+
 def test_a_learned_runs_curve_has_its_rewards_correlation_at_each_evaluation(pendulum):
     with open(pendulum / "evaluations.csv") as fh:
         rows = list(csv.DictReader(fh))

@@ -995,8 +995,8 @@ def test_people_labelling_are_asked_for_pairs_ahead_of_the_schedule_up_to_the_bu
     tmp_path: Path,
 ) -> None:
     """A crowd takes a round's queries in seconds: while people label, the asking step keeps
-    ``ask_ahead`` open pairs for each of them, beyond what the schedule has due, never past the
-    budget; with nobody labelling, or ``ask_ahead`` 0, it keeps to the schedule."""
+    ``ask_ahead`` open answers for each of them, beyond what the schedule has due, never past
+    the budget; with nobody labelling, or ``ask_ahead`` 0, it keeps to the schedule."""
     from rlhp.feedback.asking import Asker
     from rlhp.feedback.queries import QueryMaker
     from rlhp.feedback.schedule import LabelSchedule
@@ -1007,28 +1007,58 @@ def test_people_labelling_are_asked_for_pairs_ahead_of_the_schedule_up_to_the_bu
         maker = QueryMaker(store, make_selector("random"), 10, 2000, np.random.default_rng(0))
         schedule = LabelSchedule(3, 10**6, initial_fraction=1.0)  # 3 due, and no more for long
 
-        def asker(budget: int, ahead: int) -> Asker:
-            return Asker(store, maker, schedule, budget, 2000, None, ask_ahead=ahead)
+        def asker(budget: int, ahead: int, batch: int = 1) -> None:
+            Asker(store, maker, schedule, budget, 2000, None, ask_ahead=ahead).step(
+                10, None, min_batch=batch
+            )
 
-        assert asker(40, 2).step(10, None) == 3 and store.count_queries() == 3  # nobody labels
+        asker(40, 2)
+        assert store.count_queries() == 3  # nobody labels
         first = store.pending_queries()
         store.add_label(first[0].id, Judgement.from_answer("left"), "ann")
         assert store.lease_query("bob", 60) is not None  # bob has a pair in front of him
         assert store.people_labelling(60) == 2
-        asker(40, 0).step(10, None)
+        asker(40, 0)
         assert store.count_queries() == 3  # the schedule alone
-        asker(40, 2).step(10, None)
-        assert store.count_open_queries() == 4 and store.count_queries() == 5  # 2 for each
-        asker(40, 2).step(10, None)
+        asker(40, 2)
+        assert store.count_open_answers() == 4 and store.count_queries() == 5  # 2 for each
+        asker(40, 2)
         assert store.count_queries() == 5  # enough open: nothing more
-        asker(6, 5).step(10, None)
-        assert store.count_queries() == 6  # 10 wanted open, the budget allows one more
+        store.note_waiting("cat")  # asked for a pair and found none: labelling too
+        assert store.people_labelling(60) == 3
+        asker(40, 2, batch=4)
+        assert store.count_queries() == 9  # 2 short, topped up by a batch of 4
+        asker(10, 5)
+        assert store.count_queries() == 10  # 15 wanted open, the budget allows one more
         # A synthetic teacher answers as asked: nothing ahead (oracle answers them all).
         from rlhp.feedback.teachers import make_teacher
 
         teacher = make_teacher("oracle", np.random.default_rng(0))
         Asker(store, maker, schedule, 40, 2000, teacher, ask_ahead=2).step(10, None)
-        assert store.count_queries() == 6 and store.count_open_queries() == 0
+        assert store.count_queries() == 10 and store.count_open_answers() == 0
+
+
+def test_someone_who_finds_no_pair_counts_as_labelling(tmp_path: Path) -> None:
+    make_run(tmp_path, n_queries=1)
+    server = start_server(tmp_path)
+    client = Client(server)
+    try:
+        assert client.next("ann")[0] == 200  # ann holds the only pair
+        assert client.next("bob")[0] == 204  # bob finds none
+        with Store(tmp_path, create=False) as store:
+            assert store.people_labelling(60) == 2  # ann by her lease, bob by his wait
+    finally:
+        server.stop()
+
+
+def test_open_answers_count_each_answer_a_query_still_wants(tmp_path: Path) -> None:
+    ids = make_run(tmp_path, n_queries=2, answers_wanted=3)
+    with Store(tmp_path, create=False) as store:
+        assert store.count_open_answers() == 6
+        store.add_label(ids[0], Judgement.from_answer("left"), "ann")
+        assert store.count_open_answers() == 5
+        store.mark_unshowable(ids[1])
+        assert store.count_open_answers() == 2
 
 
 def test_an_invited_labeller_sees_only_their_own_standing(run_dir: Path, capsys) -> None:

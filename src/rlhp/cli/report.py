@@ -30,6 +30,7 @@ def _report_command(args: argparse.Namespace) -> int:
         reps=args.bootstrap_reps,
         goal=args.goal,
         renames=dict(args.rename),
+        versus=args.versus,
     )
     print(result.table_md.read_text(), end="")
     print(
@@ -81,5 +82,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="OLD=NEW",
         help="report variant OLD as NEW, e.g. to join two variants' budgets into one curve "
         "(repeatable)",
+    )
+    p.add_argument(
+        "--versus",
+        default=None,
+        metavar="VARIANT",
+        help="the probability that a run of VARIANT (e.g. full) scores above a run of each "
+        "other learned-reward line of its task, with a 95%% interval",
     )
     p.set_defaults(func=_report_command)

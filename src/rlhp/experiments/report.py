@@ -292,6 +292,69 @@ def intervals(
     }
 
 
+def improvement(
+    a: Sequence[float], b: Sequence[float], reps: int = BOOTSTRAP_REPS, seed: int = 0
+) -> tuple[float, float, float]:
+    """The probability that a run of ``a`` scores above a run of ``b`` (ties count half: the
+    Mann–Whitney statistic, rliable's probability of improvement on one task), with a 95%
+    bootstrap interval (each side's runs resampled on its own). NaN if either is empty."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if not (x.size and y.size and np.isfinite(x).all() and np.isfinite(y).all()):
+        return (math.nan,) * 3
+
+    def p(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        # u: (..., n), v: (..., m) → (...,)
+        diff = u[..., :, None] - v[..., None, :]
+        return ((diff > 0) + 0.5 * (diff == 0)).mean(axis=(-2, -1))
+
+    rng = np.random.default_rng(seed)
+    boot = p(
+        x[rng.integers(len(x), size=(reps, len(x)))], y[rng.integers(len(y), size=(reps, len(y)))]
+    )
+    low, high = np.percentile(boot, [2.5, 97.5])
+    return float(p(x, y)), float(low), float(high)
+
+
+def improvement_table(
+    groups: Sequence[Group], versus: str, reps: int = BOOTSTRAP_REPS
+) -> list[dict[str, Any]]:
+    """Per task, the probability that a run of variant ``versus`` beats a run of each other
+    learned-reward line of the task (:func:`improvement`).
+
+    Raises:
+        RlhpError: if no task has a line of variant ``versus``.
+    """
+    scores = run_scores(groups)
+    rows = []
+    for task in sorted({g.task for g in groups}):
+        mine = [g for g in groups if g.task == task and g.variant == versus]
+        for ref in mine:
+            for g in groups:
+                if g.task != task or g is ref or g.labels is None:
+                    continue
+                p, low, high = improvement(scores[(task, ref.line)], scores[(task, g.line)], reps)
+                rows.append({"env": task[0], "steps": task[1], "line": ref.line,
+                             "other": g.line, "p": p, "low": low, "high": high})  # fmt: skip
+    if not any(g.variant == versus for g in groups):
+        known = ", ".join(sorted({g.variant for g in groups}))
+        raise RlhpError(f"--versus {versus}: no runs of that variant (there are: {known})")
+    return rows
+
+
+def improvement_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    lines = ["| task | steps | line | against | P(better) [95% CI] |", "|---|---:|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['env']} | {r['steps']:,} | {r['line']} | {r['other']} | "
+            f"{_ci(r['p'], r['low'], r['high'])} |"
+        )
+    return "\n".join(lines) + (
+        "\n\nP(better): the probability that a run of the line scores above a run of the other "
+        "(ties count half; the Mann–Whitney statistic, rliable's probability of improvement), "
+        "with a 95% bootstrap interval over each side's runs.\n"
+    )
+
+
 def _algo(g: Group) -> str | None:
     algos = {r.summary.get("algo") for r in g.runs}
     return str(algos.pop()) if len(algos) == 1 else None
@@ -619,7 +682,8 @@ def plot_curves(
             }
             if g.variant == TRUE_VARIANT:
                 style["ls"] = "--"
-            ax.plot(steps, mean, label=f"{g.line} (n={len(g.runs)})", **style)
+            n = sum(1 for r in g.runs if len(curve_of(r)))
+            ax.plot(steps, mean, label=f"{g.line} (n={n})", **style)
             if len(g.runs) > 1:
                 ax.fill_between(steps, mean - std, mean + std, color=colours[g.line], alpha=0.18)
         random = _random_return([r for g in task_groups for r in g.runs])
@@ -758,6 +822,7 @@ def make_report(
     reps: int = BOOTSTRAP_REPS,
     goal: float = GOAL,
     renames: Mapping[str, str] | None = None,
+    versus: str | None = None,
 ) -> ReportResult:
     """Find the runs under ``dirs`` and write the figure and the score table into ``out``.
 
@@ -771,6 +836,9 @@ def make_report(
 
     ``renames`` maps variant names to others, so that cells a sweep named apart are one line
     (``{"trpo-init350": "trpo-half"}``: 350 of 700 labels on random clips is the curve's 700).
+    ``versus`` names a variant (the full method of an ablation grid) to compare with every other
+    learned-reward line of its task: the probability that it does better (a section of
+    ``scores.md`` and ``improvement.csv``).
 
     Raises:
         RlhpError: if a directory is missing or holds no finished run, or a name to rename
@@ -801,6 +869,7 @@ def make_report(
         rows, aggregate, out / "scores_vs_human_time", goal, human_time=True
     )
     to_goal = labels_to_goal(rows, goal)
+    better = improvement_table(groups, versus, reps) if versus else []
     table_csv, table_md = out / "scores.csv", out / "scores.md"
     write_table_csv(rows, table_csv)
     with (out / "aggregate.csv").open("w", newline="") as f:
@@ -819,6 +888,13 @@ def make_report(
             for row in to_goal:
                 budgets = " ".join(f"{b}:{_csv_value(x)}" for b, x in row["budgets"])
                 writer.writerow({**row, "budgets": budgets})
+    if better:
+        text += f"\n### Probability that {versus} does better\n\n" + improvement_markdown(better)
+        with (out / "improvement.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(better[0]))
+            writer.writeheader()
+            for row in better:
+                writer.writerow({k: _csv_value(v) for k, v in row.items()})
     mixed = machines_markdown(groups)
     if mixed:
         text += "\n### Machines\n\n" + mixed

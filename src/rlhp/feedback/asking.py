@@ -67,10 +67,10 @@ class Asker:
         missing = due - showable
         if self.teacher is None and self.ask_ahead > 0:
             people = self.store.people_labelling(LABELLING_SECONDS)
-            short = self.ask_ahead * people - self.store.count_open_queries()
-            if short > 0:
-                missing = max(missing, min(self.labels_budget - showable, short))
-                min_batch = 1  # people are waiting
+            short = self.ask_ahead * people - self.store.count_open_answers()
+            if short > 0:  # people are waiting: top up by a batch at least
+                missing = max(missing, min(self.labels_budget - showable, max(short, min_batch)))
+                min_batch = 1
         if missing >= max(1, min_batch):
             self.maker.make_queries(missing, model, env_step)
             # Pruning keeps the newest pool_size segments, which are all the pool ever reads.

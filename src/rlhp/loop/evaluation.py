@@ -82,8 +82,9 @@ def evaluate_reward(
     the Pearson correlation of r̂'s and the true reward's sums over the episodes' consecutive
     ``segment_steps``-step pieces (NaN where either does not vary). The paper's account of the
     offline reward model's failure (§3.3) is this number falling as the policy moves away from
-    the states that were labelled. ``reward_fn`` draws no random numbers, so the returns are
-    :func:`evaluate`'s exactly."""
+    the states that were labelled. Where a policy earns nearly the same true reward in every
+    piece (balanced on InvertedPendulum) the number says little, and is NaN where it is the same.
+    ``reward_fn`` draws no random numbers, so the returns are :func:`evaluate`'s exactly."""
     venv = DummyVecEnv([preset.make_env for _ in range(n_episodes)])
     layout = ObsLayout.of(venv.observation_space)
     pieces: list[tuple[float, float]] = []
@@ -162,6 +163,7 @@ def _play(
             reward_fn, layout = reward
             rows = obs if layout is None else layout.flatten(obs)
             r_hat = np.asarray(reward_fn(rows, np.asarray(actions)), dtype=np.float64)
+            r_hat = np.where(np.isfinite(r_hat), r_hat, 0.0)  # as the agent gets it
         obs, _, dones, infos = venv.step(actions)
         if reward is not None:
             for i, info in enumerate(infos):

@@ -35,6 +35,7 @@ from rlhp.core.layout import LAYOUT_KEY, ObsLayout
 from rlhp.core.options import environment
 from rlhp.core.rng import eval_seed, fresh_seed
 from rlhp.envs.observations import normalised_keys, pictures_first
+from rlhp.envs.presets import get_preset
 from rlhp.envs.reward_wrapper import LearnedRewardVecEnv
 from rlhp.feedback.demos import Demos, behaviour_cloning
 from rlhp.loop import warmup
@@ -93,6 +94,9 @@ class Run:
         self.preset = preset = plan.preset
         self.rundir = RunDir(plan.run_dir)
         self.learned = cfg.reward == "learned"
+        # r̂'s correlation at each evaluation is over pieces of the task's own clip length, the
+        # same for every variant of a grid (--segment-steps 1 included).
+        self.piece_steps = get_preset(cfg.env_id).segment_steps
         torch.set_num_threads(int(environment("RLHP_TORCH_THREADS")))
         self.device = resolve_device(cfg.device, preset)
 
@@ -317,7 +321,7 @@ class Run:
         correlation = None
         if self.model is not None and self.learned:
             returns, r = evaluate_reward(
-                self.preset, self.act, episodes, seed, self.model.predict, self.preset.segment_steps
+                self.preset, self.act, episodes, seed, self.model.predict, self.piece_steps
             )
             correlation = None if np.isnan(r) else round(r, 4)
         else:

@@ -31,8 +31,8 @@ RATING_WINDOW = 4
 # the model and the confusions together, before any policy sees r̂), up to this many more times
 # or until no labeller's α or β moves by more than CROWD_SETTLED. On random Pendulum clips and a
 # crowd of five (two careful, one at random, one flipping, one always left; 175 answers), r̂'s
-# correlation with the true return after the first fit went from 0.46 / 0.36 / 0.42 (3 seeds) to
-# 0.54 / 0.84 / 0.64 with two more fits and 0.78 / 0.91 / 0.76 with five.
+# correlation with the true return after the first fit: 0.65 for one fit given as many gradient
+# steps, 0.93 settled (tests/test_labellers.py).
 CROWD_SETTLE_FITS = 5
 CROWD_SETTLED = 0.02
 
@@ -96,7 +96,19 @@ class RewardFitter:
         self.rejected_corrections = 0  # corrections that do not fit the action space
         # With several labellers: each one's standing after the last fit, and confusion (α, β).
         self.reliability: list[LabellerReliability] = []
-        self.confusion: dict[str, tuple[float, float]] = {}
+        self.confusion: dict[str, tuple[float, float]] = self._published_confusion()
+
+    def _published_confusion(self) -> dict[str, tuple[float, float]]:
+        """Each labeller's (α, β) as the newest published version measured them, so that a
+        fitter started again (a resumed run, the fitter worker) goes on from them."""
+        latest = self.store.latest_model()
+        stored = (latest or {}).get("metrics", {}).get("labellers", [])
+        out = {}
+        for r in stored if isinstance(stored, list) else []:
+            ab = (r.get("p_left_when_left"), r.get("p_right_when_right"))
+            if isinstance(r.get("labeller"), str) and all(isinstance(x, (int, float)) for x in ab):
+                out[r["labeller"]] = (float(ab[0]), float(ab[1]))
+        return out
 
     def dataset(self) -> PreferenceData | None:
         """All labels so far, or the most recent ``window`` (new ones are read incrementally);
@@ -281,13 +293,18 @@ class RewardFitter:
         for _ in range(settle):
             if not (math.isfinite(result.train_loss) and self.model.is_finite()):
                 break
+            good, good_result = copy.deepcopy(self.model.state()), result
             last = dict(self.confusion)
             self._estimate_reliability(data)
-            moved = _largest_move(last, self.confusion)
-            if last and moved < CROWD_SETTLED:
+            if last and _largest_move(last, self.confusion) < CROWD_SETTLED:
                 break
             self._weigh(data, weighted)
             result = self.model.fit(data, epochs, max_steps, progress)
+            if not (math.isfinite(result.train_loss) and self.model.is_finite()):
+                # A refit that diverged: keep the last finite fit (and the estimate made on it).
+                self.model.load_state(good)
+                result = good_result
+                break
         recent = self.store.recent_segments(self.norm_segments)
         if recent:
             self.model.update_normalization(

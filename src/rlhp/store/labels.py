@@ -20,6 +20,10 @@ from rlhp.store.records import (
 
 # The store's meta key of the highest label id taken back: new ids start above it.
 ID_FLOOR_KEY = "label_id_floor"
+# Labellers who asked the page for a pair and found none, with when (the asking step counts them
+# as labelling); entries older than WAITING_KEEP seconds are dropped.
+WAITING_KEY = "labellers_waiting"
+WAITING_KEEP = 300.0
 # The longest an answer's measured time may be (a day: a page left open overnight).
 MAX_SECONDS = 86_400.0
 
@@ -248,14 +252,33 @@ class LabelTable(QueryTable):
         return {str(r["labeller"]): int(r["n"]) for r in rows}
 
     def people_labelling(self, seconds: float) -> int:
-        """How many labellers answered in the last ``seconds`` or hold a pair now (a lease)."""
+        """How many labellers answered, or asked for a pair and found none, in the last
+        ``seconds``, or hold a pair now (a lease)."""
         now = time.time()
         rows = self._read(
-            "SELECT COUNT(DISTINCT labeller) AS n FROM (SELECT labeller FROM labels WHERE "
-            "created>? UNION SELECT labeller FROM leases WHERE expires>?)",
+            "SELECT labeller FROM labels WHERE created>? UNION "
+            "SELECT labeller FROM leases WHERE expires>?",
             (now - float(seconds), now),
         )
-        return int(rows[0]["n"])
+        names = {str(r["labeller"]) for r in rows}
+        names |= {n for n, t in self._waiting().items() if now - t <= seconds}
+        return len(names)
+
+    def note_waiting(self, labeller: str) -> None:
+        """``labeller`` asked for a pair and there was none (written at most every 5 s each)."""
+        now = time.time()
+        waiting = self._waiting()
+        if now - waiting.get(labeller, -math.inf) < 5.0:
+            return
+        waiting = {n: t for n, t in waiting.items() if now - t < WAITING_KEEP}
+        waiting[labeller] = now
+        self.set_meta(WAITING_KEY, waiting)
+
+    def _waiting(self) -> dict[str, float]:
+        waiting = self.get_meta(WAITING_KEY, {})
+        if not isinstance(waiting, dict):  # a hand-edited store
+            return {}
+        return {str(n): float(t) for n, t in waiting.items() if isinstance(t, (int, float))}
 
     def count_labels_by(self, labeller: str) -> int:
         """How many labels ``labeller`` has given."""

@@ -177,10 +177,15 @@ class QueryTable(StoreBase):
         """Queries asked, less those whose clips could not be shown."""
         return self.count_queries() - len(self.unshowable_queries())
 
-    def count_open_queries(self) -> int:
-        """Queries still waiting for answers, less those whose clips could not be shown."""
-        rows = self._read("SELECT id FROM queries WHERE status='pending'")
-        return len({int(r["id"]) for r in rows} - self.unshowable_queries())
+    def count_open_answers(self) -> int:
+        """Answers still wanted of the queries that wait for them (a query asking ``k`` answers
+        with one given wants ``k − 1``), less those of queries whose clips could not be shown."""
+        rows = self._read(
+            "SELECT q.id, q.answers_wanted - (SELECT COUNT(*) FROM labels l WHERE "
+            "l.query_id=q.id) AS open FROM queries q WHERE q.status='pending'"
+        )
+        unshowable = self.unshowable_queries()
+        return sum(max(0, int(r["open"])) for r in rows if int(r["id"]) not in unshowable)
 
     def count_queries(self, status: str | None = None) -> int:
         if status is None:

@@ -386,6 +386,7 @@ class LabelServer:
             query = self.store.lease_query(labeller, self.lease_seconds, exclude=unshowable)
             self._wake.set()
             if query is None:
+                self.store.note_waiting(labeller)  # the run asks ahead for people waiting
                 return None
             rendered = any(self.renderer.known(i) is None for i in query.segment_ids)
             if rendered and not render:
