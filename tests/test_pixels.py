@@ -182,6 +182,24 @@ def test_evaluation_scores_one_game() -> None:
     assert (returns <= 3).all()
 
 
+def test_the_reward_correlation_reads_every_game_to_the_horizon() -> None:
+    """The returns are the first game's; r̂ is read on every step to the horizon, where the
+    policy plays on as it does in training (one game of a still paddle gives too few pieces)."""
+    from rlhp.loop.evaluation import evaluate, evaluate_reward
+
+    preset = PRESETS[MINATAR]
+    still = lambda obs: np.zeros(len(obs), dtype=int)  # noqa: E731
+    rows = []
+
+    def counting(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        rows.append(len(obs))
+        return obs.reshape(len(obs), -1).mean(axis=1)  # something that varies with the frame
+
+    returns, r = evaluate_reward(preset, still, 2, 0, counting, preset.segment_steps)
+    assert np.array_equal(returns, evaluate(preset, still, 2, seed=0))
+    assert sum(rows) == 2 * preset.horizon and -1.0 <= r <= 1.0
+
+
 # -- the CNN reward model -------------------------------------------------------------------
 
 

@@ -80,7 +80,9 @@ def evaluate_reward(
 ) -> tuple[np.ndarray, float]:
     """:func:`evaluate`'s returns, and how well r̂ describes the states the policy visits now:
     the Pearson correlation of r̂'s and the true reward's sums over the episodes' consecutive
-    ``segment_steps``-step pieces (NaN where either does not vary). The paper's account of the
+    ``segment_steps``-step pieces (NaN where either does not vary). Where the env plays on after
+    a game over (Atari, MinAtar) the pieces run to the horizon, as the policy plays in training;
+    the returns still count the first game. The paper's account of the
     offline reward model's failure (§3.3) is this number falling as the policy moves away from
     the states that were labelled. Where a policy earns nearly the same true reward in every
     piece (balanced on InvertedPendulum) the number says little, and is NaN where it is the same.
@@ -148,8 +150,9 @@ def _play(
     record: bool = False,
     reward: tuple[RewardFn, ObsLayout | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None, list[list[tuple[Any, Any, float]]]]:
-    """Returns, success, and per env and step (while its first game lasts) with ``record``
-    ``(render state, action, true reward)``, with ``reward`` ``(None, r̂, true reward)``."""
+    """Returns, success, and per env and step with ``record`` ``(render state, action, true
+    reward)`` while its first game lasts, with ``reward`` ``(None, r̂, true reward)`` to the
+    horizon."""
     venv.seed(seed)
     obs: Any = venv.reset()
     returns = np.zeros(venv.num_envs)
@@ -165,10 +168,9 @@ def _play(
             r_hat = np.asarray(reward_fn(rows, np.asarray(actions)), dtype=np.float64)
             r_hat = np.where(np.isfinite(r_hat), r_hat, 0.0)  # as the agent gets it
         obs, _, dones, infos = venv.step(actions)
-        if reward is not None:
+        if reward is not None:  # every step to the horizon: the policy plays on after a game
             for i, info in enumerate(infos):
-                if playing[i]:
-                    steps[i].append((None, float(r_hat[i]), float(info["true_reward"])))
+                steps[i].append((None, float(r_hat[i]), float(info["true_reward"])))
         if record:
             for i, info in enumerate(infos):
                 if playing[i]:
@@ -182,7 +184,7 @@ def _play(
                     told = True
                     succeeded[i] |= bool(playing[i] and float(value) >= 1.0)
         playing &= ~np.array([bool(info.get("game_over")) for info in infos])
-        if dones.all() or not playing.any():
+        if dones.all() or (reward is None and not playing.any()):
             break
     return returns, succeeded if told else None, steps
 
