@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rlhp.experiments.report import find_runs, group_runs, intervals, run_scores
+from rlhp.experiments.report import find_runs, group_runs, improvement, intervals, run_scores
 from rlhp.store import Store
 
 NAMES = {
@@ -42,12 +42,6 @@ TRUTH = {
 
 def _fmt(ci: tuple[float, float, float]) -> str:
     return "–" if not math.isfinite(ci[0]) else f"{ci[0]:.2f} [{ci[1]:.2f}, {ci[2]:.2f}]"
-
-
-def _improvement(a: list[float], b: list[float]) -> float:
-    """P(a run of ``a`` scores above a run of ``b``), ties half (rliable's, per pair of runs)."""
-    x, y = np.asarray(a)[:, None], np.asarray(b)[None, :]
-    return float(np.mean((x > y) + 0.5 * (x == y)))
 
 
 def read(root: Path) -> dict:
@@ -87,7 +81,7 @@ def markdown(data: dict) -> str:
         p = (
             "–"
             if key == "crowd" or not weighted
-            else f"{_improvement(weighted, row['scores']):.2f}"
+            else f"{improvement(weighted, row['scores'])[0]:.2f}"
         )
         per = ", ".join(f"{s:.2f}" for s in row["scores"])
         lines.append(

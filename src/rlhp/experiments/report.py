@@ -324,6 +324,9 @@ def improvement_table(
     Raises:
         RlhpError: if no task has a line of variant ``versus``.
     """
+    if not any(g.variant == versus for g in groups):
+        known = ", ".join(sorted({g.variant for g in groups}))
+        raise RlhpError(f"--versus {versus}: no runs of that variant (there are: {known})")
     scores = run_scores(groups)
     rows = []
     for task in sorted({g.task for g in groups}):
@@ -335,9 +338,6 @@ def improvement_table(
                 p, low, high = improvement(scores[(task, ref.line)], scores[(task, g.line)], reps)
                 rows.append({"env": task[0], "steps": task[1], "line": ref.line,
                              "other": g.line, "p": p, "low": low, "high": high})  # fmt: skip
-    if not any(g.variant == versus for g in groups):
-        known = ", ".join(sorted({g.variant for g in groups}))
-        raise RlhpError(f"--versus {versus}: no runs of that variant (there are: {known})")
     return rows
 
 
@@ -590,11 +590,16 @@ def goal_markdown(rows: Sequence[dict[str, Any]], goal: float = GOAL) -> str:
 
 def write_table_csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
     """The score table as CSV (empty cells for values that do not exist)."""
+    _write_csv(path, TABLE_COLUMNS, rows)
+
+
+def _write_csv(path: Path, columns: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> None:
+    """``columns`` of ``rows`` as CSV, a value that does not exist as an empty cell."""
     with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=TABLE_COLUMNS)
+        writer = csv.DictWriter(f, fieldnames=list(columns))
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _csv_value(row[k]) for k in TABLE_COLUMNS})
+            writer.writerow({k: _csv_value(row[k]) for k in columns})
 
 
 def table_markdown(rows: Sequence[dict[str, Any]]) -> str:
@@ -872,11 +877,7 @@ def make_report(
     better = improvement_table(groups, versus, reps) if versus else []
     table_csv, table_md = out / "scores.csv", out / "scores.md"
     write_table_csv(rows, table_csv)
-    with (out / "aggregate.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=AGGREGATE_COLUMNS)
-        writer.writeheader()
-        for row in aggregate:
-            writer.writerow({k: _csv_value(row[k]) for k in AGGREGATE_COLUMNS})
+    _write_csv(out / "aggregate.csv", AGGREGATE_COLUMNS, aggregate)
     text = table_markdown(rows)
     if aggregate:
         text += "\n### Over all tasks\n\n" + aggregate_markdown(aggregate)
@@ -890,11 +891,7 @@ def make_report(
                 writer.writerow({**row, "budgets": budgets})
     if better:
         text += f"\n### Probability that {versus} does better\n\n" + improvement_markdown(better)
-        with (out / "improvement.csv").open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(better[0]))
-            writer.writeheader()
-            for row in better:
-                writer.writerow({k: _csv_value(v) for k, v in row.items()})
+        _write_csv(out / "improvement.csv", list(better[0]), better)
     mixed = machines_markdown(groups)
     if mixed:
         text += "\n### Machines\n\n" + mixed

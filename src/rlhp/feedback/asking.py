@@ -14,9 +14,6 @@ from rlhp.feedback.teachers import Crowd, Teacher
 from rlhp.reward import RewardModel
 from rlhp.store import Store
 
-# Someone who answered or held a pair this recently is labelling now.
-LABELLING_SECONDS = 60.0
-
 
 class Asker:
     """Asks for the labels the schedule wants by now.
@@ -66,7 +63,7 @@ class Asker:
         showable = self.store.count_showable_queries()
         missing = due - showable
         if self.teacher is None and self.ask_ahead > 0:
-            people = self.store.people_labelling(LABELLING_SECONDS)
+            people = self.store.people_labelling()
             short = self.ask_ahead * people - self.store.count_open_answers()
             if short > 0:  # people are waiting: top up by a batch at least
                 missing = max(missing, min(self.labels_budget - showable, max(short, min_batch)))

@@ -15,6 +15,7 @@ from rlhp.core.layout import ObsLayout
 from rlhp.core.rng import seeded_draws
 from rlhp.envs.observations import batch_size
 from rlhp.envs.presets import EnvPreset
+from rlhp.reward.fitting import pearson
 from rlhp.store.rundir import RunDir
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -89,7 +90,6 @@ def evaluate_reward(
     ``reward_fn`` draws no random numbers, so the returns are :func:`evaluate`'s exactly."""
     venv = DummyVecEnv([preset.make_env for _ in range(n_episodes)])
     layout = ObsLayout.of(venv.observation_space)
-    pieces: list[tuple[float, float]] = []
     try:
         with seeded_draws(seed):
             returns, _, steps = _play(
@@ -98,18 +98,14 @@ def evaluate_reward(
     finally:
         venv.close()
     size = max(1, int(segment_steps))
+    pieces: list[tuple[float, float]] = []
     for mine in steps:
         learned = np.array([r_hat for _, r_hat, _ in mine], dtype=np.float64)
         true = np.array([r for _, _, r in mine], dtype=np.float64)
         for start in range(0, len(mine) - size + 1, size):
             pieces.append((learned[start : start + size].sum(), true[start : start + size].sum()))
-    return returns, _correlation(np.array(pieces).reshape(-1, 2))
-
-
-def _correlation(pairs: np.ndarray) -> float:
-    if len(pairs) < 3 or pairs[:, 0].std() == 0 or pairs[:, 1].std() == 0:
-        return float("nan")
-    return float(np.corrcoef(pairs[:, 0], pairs[:, 1])[0, 1])
+    pairs = np.array(pieces).reshape(-1, 2)
+    return returns, pearson(pairs[:, 0], pairs[:, 1])
 
 
 def play_episodes(
@@ -160,15 +156,15 @@ def _play(
     succeeded = np.zeros(venv.num_envs, dtype=bool)
     steps: list[list[tuple[Any, Any, float]]] = [[] for _ in range(venv.num_envs)]
     told = False
+    reward_fn, layout = reward if reward is not None else (None, None)
     for _ in range(horizon):
         actions = policy(obs)
-        if reward is not None:
-            reward_fn, layout = reward
+        if reward_fn is not None:
             rows = obs if layout is None else layout.flatten(obs)
             r_hat = np.asarray(reward_fn(rows, np.asarray(actions)), dtype=np.float64)
             r_hat = np.where(np.isfinite(r_hat), r_hat, 0.0)  # as the agent gets it
         obs, _, dones, infos = venv.step(actions)
-        if reward is not None:  # every step to the horizon: the policy plays on after a game
+        if reward_fn is not None:  # every step to the horizon: the policy plays on after a game
             for i, info in enumerate(infos):
                 steps[i].append((None, float(r_hat[i]), float(info["true_reward"])))
         if record:
@@ -184,7 +180,7 @@ def _play(
                     told = True
                     succeeded[i] |= bool(playing[i] and float(value) >= 1.0)
         playing &= ~np.array([bool(info.get("game_over")) for info in infos])
-        if dones.all() or (reward is None and not playing.any()):
+        if dones.all() or (reward_fn is None and not playing.any()):
             break
     return returns, succeeded if told else None, steps
 

@@ -96,7 +96,11 @@ class Run:
         self.learned = cfg.reward == "learned"
         # r̂'s correlation at each evaluation is over pieces of the task's own clip length, the
         # same for every variant of a grid (--segment-steps 1 included).
-        self.piece_steps = get_preset(cfg.env_id).segment_steps
+        self.piece_steps = (
+            preset.segment_steps
+            if cfg.segment_steps is None
+            else get_preset(cfg.env_id).segment_steps
+        )
         torch.set_num_threads(int(environment("RLHP_TORCH_THREADS")))
         self.device = resolve_device(cfg.device, preset)
 

@@ -13,7 +13,7 @@ import numpy as np
 from rlhp.core.judgements import DEMO_LABELLER, DEMO_QUERY_BASE, FEEDBACK_KINDS, Judgement
 from rlhp.core.rng import FIT_STREAM, stream
 from rlhp.core.segments import Segment
-from rlhp.reward import PairTarget, PreferenceData, RewardModel
+from rlhp.reward import FitResult, PairTarget, PreferenceData, RewardModel
 from rlhp.reward.data import Target, correction_target, moment_target
 from rlhp.reward.model import Progress
 from rlhp.reward.reliability import LabellerReliability, labeller_reliability
@@ -258,6 +258,10 @@ class RewardFitter:
             r.labeller: (r.p_left_when_left, r.p_right_when_right) for r in self.reliability
         }
 
+    def _finite(self, result: FitResult) -> bool:
+        """Whether a fit's training loss and the model's weights are finite."""
+        return math.isfinite(result.train_loss) and self.model.is_finite()
+
     def _weigh(self, data: PreferenceData, weighted: bool) -> None:
         """Each pair answer's confusion from the last estimate (:attr:`confusion`), where a
         crowd's answers are weighted and an estimate exists."""
@@ -291,7 +295,7 @@ class RewardFitter:
         before = copy.deepcopy(self.model.state())
         result = self.model.fit(data, epochs, max_steps, progress)
         for _ in range(settle):
-            if not (math.isfinite(result.train_loss) and self.model.is_finite()):
+            if not self._finite(result):
                 break
             good, good_result = copy.deepcopy(self.model.state()), result
             last = dict(self.confusion)
@@ -300,7 +304,7 @@ class RewardFitter:
                 break
             self._weigh(data, weighted)
             result = self.model.fit(data, epochs, max_steps, progress)
-            if not (math.isfinite(result.train_loss) and self.model.is_finite()):
+            if not self._finite(result):
                 # A refit that diverged: keep the last finite fit (and the estimate made on it).
                 self.model.load_state(good)
                 result = good_result
@@ -310,7 +314,7 @@ class RewardFitter:
             self.model.update_normalization(
                 np.concatenate([s.obs for s in recent]), np.concatenate([s.actions for s in recent])
             )
-        if not (math.isfinite(result.train_loss) and self.model.is_finite()):
+        if not self._finite(result):
             self.model.load_state(before)
             self.rejected_fits += 1
             log.error(
@@ -376,8 +380,13 @@ def reward_true_correlation(model: RewardModel, segments: list[Segment]) -> floa
     """Pearson correlation of predicted and true segment returns (NaN if undefined)."""
     if len(segments) < 3:
         return float("nan")
-    pred = model.predicted_returns(segments)
-    true = np.array([s.true_return for s in segments])
-    if pred.std() == 0 or true.std() == 0:
+    return pearson(model.predicted_returns(segments), np.array([s.true_return for s in segments]))
+
+
+def pearson(x: np.ndarray, y: np.ndarray) -> float:
+    """Pearson correlation of two series; NaN with fewer than 3 points or where either does not
+    vary."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) < 3 or x.std() == 0 or y.std() == 0:
         return float("nan")
-    return float(np.corrcoef(pred, true)[0, 1])
+    return float(np.corrcoef(x, y)[0, 1])

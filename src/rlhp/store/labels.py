@@ -24,6 +24,9 @@ ID_FLOOR_KEY = "label_id_floor"
 # as labelling); entries older than WAITING_KEEP seconds are dropped.
 WAITING_KEY = "labellers_waiting"
 WAITING_KEEP = 300.0
+# Someone who answered, asked for a pair or held one this recently is labelling now (the page
+# draws ahead for them, the run asks ahead for them).
+LABELLING_SECONDS = 60.0
 # The longest an answer's measured time may be (a day: a page left open overnight).
 MAX_SECONDS = 86_400.0
 
@@ -251,7 +254,7 @@ class LabelTable(QueryTable):
         )
         return {str(r["labeller"]): int(r["n"]) for r in rows}
 
-    def people_labelling(self, seconds: float) -> int:
+    def people_labelling(self, seconds: float = LABELLING_SECONDS) -> int:
         """How many labellers answered, or asked for a pair and found none, in the last
         ``seconds``, or hold a pair now (a lease)."""
         now = time.time()

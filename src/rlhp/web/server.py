@@ -49,6 +49,7 @@ from rlhp.core.errors import RlhpError
 from rlhp.envs.presets import get_preset
 from rlhp.reward.reliability import labeller_table
 from rlhp.store import Query, Store
+from rlhp.store.labels import LABELLING_SECONDS
 from rlhp.store.notices import Notices
 from rlhp.store.rundir import RunDir
 from rlhp.web.app import MAX_BODY_BYTES, build_app
@@ -66,7 +67,7 @@ from rlhp.web.invitations import Invitations
 log = logging.getLogger(__name__)
 
 # A labeller who asked for a pair this recently is labelling now (render ahead for them).
-ACTIVE_SECONDS = 60.0
+ACTIVE_SECONDS = LABELLING_SECONDS
 # Pending pairs kept drawn before anyone asks: a group who open the page together each find a
 # pair (16 people arriving at once on a Pendulum run waited up to 3.6 s for the first clips
 # with 2 drawn ahead; benchmarks/live_crowd.py). A run waits for its first labels anyway.
