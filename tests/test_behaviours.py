@@ -148,6 +148,11 @@ def test_the_backflip_judge_shapes_from_jumps_to_landed_turns():
     # beats it once clips turn in the air.
     roll = clip([(0.05, -math.radians(360) * k / 59) for k in range(60)])
     assert view(roll, "Hopper-v5").air_turn == 0 and view(roll, "Hopper-v5").fell
+    # Nor is a hop that leaves the ground upside down and turns back in the air (a Hopper that
+    # stands on its foot, body down, turns back in each hop and forward again on the ground).
+    upside_down = [(STAND_Z + 1.0, -math.radians(150 + 120 * k / 39)) for k in range(40)]
+    assert view(clip(upside_down), "Hopper-v5").air_turn == 0
+    assert view(clip(upside_down), "Hopper-v5").air_lean == 0
     for _ in range(100):
         judge.seen.append(view(clip(jump(1.0, 120)), "Hopper-v5"))
     assert judge.stage() == 1
@@ -205,3 +210,77 @@ def test_the_one_leg_judge_wants_the_front_leg_up_then_speed():
     judge.seen.extend([view(cheetah(False, 1.0), "HalfCheetah-v5")] * 200)
     assert judge.stage() == 1
     assert sum(judge(cheetah(False, 2.0), up_slow) == "left" for _ in range(40)) >= 30
+
+
+# -- what touches the ground, in the observation (--observe-contacts) ------------------------
+
+
+def test_observed_contacts_say_which_parts_touch_the_ground():
+    from rlhp.config import TrainConfig
+    from rlhp.envs.wrappers import GroundContacts, set_physics_state
+
+    plain = TrainConfig.for_env("Hopper-v5").preset().make_env()
+    env = TrainConfig.for_env("Hopper-v5", observe_contacts=True).preset().make_env()
+    assert env.observation_space.shape == (plain.observation_space.shape[0] + 4,)
+    wrapper = env
+    while not isinstance(wrapper, GroundContacts):
+        wrapper = wrapper.env
+    assert wrapper.parts == ["torso_geom", "thigh_geom", "leg_geom", "foot_geom"]
+    obs, _ = env.reset(seed=0)
+    first, _ = plain.reset(seed=0)
+    np.testing.assert_array_equal(obs[:-4], first)  # the task's own observation, unchanged
+    for state, flags in [
+        (hopper([(STAND_Z, 0.0)]).states[0], [0, 0, 0, 1]),  # on its foot
+        (hopper([(2.5, 0.0)]).states[0], [0, 0, 0, 0]),  # in the air
+        (hopper([(0.0, math.pi / 2)]).states[0], [1, 1, 1, 1]),  # lying on its side
+    ]:
+        set_physics_state(env, state)
+        assert wrapper.observation(obs[:-4]).tolist()[-4:] == flags
+        assert flags == [
+            int(name in ground_contacts("Hopper-v5", state[None])[0]) for name in wrapper.parts
+        ]
+    # The flags move with the simulation: a random policy's Hopper falls and something else
+    # than its foot comes to touch.
+    seen = set()
+    for _ in range(200):
+        obs, *_ = env.step(env.action_space.sample())
+        seen.add(tuple(obs[-4:].tolist()))
+    assert len(seen) > 1
+
+
+def test_observed_contacts_need_a_mujoco_task_with_vector_observations(tmp_path, capsys):
+    from rlhp.cli import main
+
+    run = tmp_path / "run"
+    args = ["train", "--env", "CartPole-v1", "--observe-contacts", "--steps", "1000",
+            "--run-dir", str(run), "--no-progress"]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--observe-contacts: CartPole-v1 is not a MuJoCo task" in err
+    assert len(err.splitlines()) == 1 and not run.exists()
+
+
+@pytest.mark.slow
+def test_a_run_that_observes_contacts_fits_r_hat_on_them_and_replays_with_them(tmp_path, capsys):
+    from rlhp.cli import main
+    from rlhp.readers.api import load_reward_model
+    from rlhp.store import Store
+
+    run = tmp_path / "run"
+    args = ["train", "--env", "Hopper-v5", "--observe-contacts", "--steps", "2048", "--labels",
+            "12", "--pretrain-epochs", "2", "--sync", "--run-dir", str(run), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    store = Store(run)
+    segments = store.recent_segments(5)
+    assert segments and {s.obs.shape[1] for s in segments} == {11 + 4}
+    assert {tuple(np.unique(s.obs[:, -4:])) for s in segments} <= {(0.0,), (1.0,), (0.0, 1.0)}
+    # r̂ reads the flags: the same clip with other contacts gets other rewards.
+    reward = load_reward_model(run)
+    clip = segments[0]
+    other = clip.obs.copy()
+    other[:, -4:] = 1.0 - other[:, -4:]
+    assert not np.allclose(reward(clip.obs, clip.actions), reward(other, clip.actions))
+    # Evaluations rebuild the env from the run's config, flags included.
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--episodes", "1", "--json"]) == 0
+    assert np.isfinite(json.loads(capsys.readouterr().out)["true_return"])

@@ -180,6 +180,15 @@ class TrainConfig:
         "baseline does (a departure from the paper's endless play)",
         kind="switch",
     )
+    # A person judging a gait or a landing sees what touches the ground; r̂ on the joints alone
+    # has to infer it through the body's kinematics (on HalfCheetah's one-legged run it did not,
+    # docs/teaching.md).
+    observe_contacts: bool = option(
+        False,
+        "MuJoCo: which body parts touch the ground (1/0 each), appended to the observation "
+        "that the policy and r̂ see",
+        kind="switch",
+    )
     label_rate_c: float | None = option(
         None, "c of the label rate ∝ c/(T+c)", flag="", default_text="the task's: 2e6, Atari 5e6"
     )
@@ -463,6 +472,8 @@ class TrainConfig:
             overrides["segment_steps"] = self.segment_steps
         if self.label_rate_c is not None:
             overrides["label_rate_c"] = self.label_rate_c
+        if self.observe_contacts:
+            overrides["observe_contacts"] = True
         if self.learning_starts is not None:
             algos = dict(preset.algo_kwargs)
             algos[self.algo] = {**algos.get(self.algo, {}), "learning_starts": self.learning_starts}

@@ -64,6 +64,7 @@ from rlhp.envs.suites import (
 )
 from rlhp.envs.wrappers import (
     FixedHorizon,
+    GroundContacts,
     TrueReward,
     ensure_registered,
     find_env_spec,
@@ -122,6 +123,9 @@ class EnvPreset:
     # Values of :class:`rlhp.config.TrainConfig` this task wants where the user gave none
     # (``steps``, ``labels``, ``initial_labels``, ``eval_every``, ...).
     run_defaults: dict[str, Any] = field(default_factory=dict)
+    # MuJoCo: which body parts touch the ground, appended to the observation
+    # (:class:`~rlhp.envs.wrappers.GroundContacts`, ``--observe-contacts``).
+    observe_contacts: bool = False
 
     def normalize_for(self, algo: str) -> bool:
         """Whether ``algo`` trains under ``VecNormalize`` (its own entry, else ``normalize``)."""
@@ -142,6 +146,8 @@ class EnvPreset:
             )
         else:
             env = self.wrap(gym.make(self.env_id, render_mode=render_mode, **self.env_kwargs))
+        if self.observe_contacts:
+            env = GroundContacts(env)
         env = FixedHorizon(env, self.horizon)
         # Dict and Tuple observations as the flat Dict of their numeric parts
         # (rlhp.envs.observations): what SB3's MultiInputPolicy and r̂ both read.

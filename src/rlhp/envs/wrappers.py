@@ -6,6 +6,8 @@
   reward instead.
 * :class:`TrueReward` puts the task's own reward, with action penalties removed, into
   ``info["true_reward"]`` and the simulator state before the step into ``info["render_state"]``.
+* :class:`GroundContacts` adds to a MuJoCo task's observation which body parts touch the ground,
+  as a person watching the clip sees them (``--observe-contacts``).
 
 And the registry side of any Gymnasium env, a user's own included: :func:`find_env_spec` follows
 Gymnasium's ``module:EnvId`` convention (import ``module``, then look ``EnvId`` up), and
@@ -23,6 +25,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.envs.registration import EnvSpec
+
+from rlhp.core.errors import RlhpError
 
 # Gymnasium's v5 MuJoCo models still set ``<compiler settotalmass=...>``, which MuJoCo 4 reports as
 # deprecated every time such a model is compiled, i.e. for every env made. rlhp makes many
@@ -183,6 +187,65 @@ class TrueReward(gym.Wrapper):
         if before is not None:
             info["render_state"] = before
         return obs, reward, terminated, truncated, info
+
+
+def ground_geoms(model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A MuJoCo model's ground (the geoms of the world body) and its body parts (every other
+    geom), as arrays of geom ids."""
+    world = np.asarray(model.geom_bodyid) == 0
+    return np.flatnonzero(world), np.flatnonzero(~world)
+
+
+def touching_ground(model: Any, data: Any) -> set[int]:
+    """The ids of the geoms that touch the ground in ``data``'s current contacts."""
+    ground = set(ground_geoms(model)[0].tolist())
+    touching = set()
+    for c in data.contact[: data.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 in ground and g2 not in ground:
+            touching.add(g2)
+        elif g2 in ground and g1 not in ground:
+            touching.add(g1)
+    return touching
+
+
+class GroundContacts(gym.ObservationWrapper):
+    """A MuJoCo task's observation with one more entry per body part: 1.0 where it touches the
+    ground, else 0.0 (in the model's geom order; :attr:`parts` names them).
+
+    What touches the ground is what a person judging a gait or a landing sees, and what a
+    policy's joints tell a network only through the body's forward kinematics: with it in the
+    observation, r̂ and the policy read it directly.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        model = getattr(env.unwrapped, "model", None)
+        box = env.observation_space
+        if model is None or not hasattr(env.unwrapped, "data"):
+            raise RlhpError(f"--observe-contacts: {_name(env)} is not a MuJoCo task")
+        if not isinstance(box, gym.spaces.Box) or len(box.shape) != 1:
+            raise RlhpError(
+                f"--observe-contacts: {_name(env)} has no flat vector observation to extend"
+            )
+        self._parts = ground_geoms(model)[1]
+        self.parts = [model.geom(int(g)).name or f"geom{int(g)}" for g in self._parts]
+        n = len(self._parts)
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate([box.low, np.zeros(n, box.dtype)]),
+            high=np.concatenate([box.high, np.ones(n, box.dtype)]),
+            dtype=box.dtype,
+        )
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        unwrapped = self.env.unwrapped
+        touching = touching_ground(unwrapped.model, unwrapped.data)  # type: ignore[attr-defined]
+        flags = np.array([g in touching for g in self._parts.tolist()], dtype=observation.dtype)
+        return np.concatenate([observation, flags])
+
+
+def _name(env: gym.Env) -> str:
+    return env.spec.id if env.spec is not None else type(env.unwrapped).__name__
 
 
 def split_env_id(env_id: str) -> tuple[str | None, str]:

@@ -19,6 +19,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlhp.envs.wrappers import touching_ground
+
 # A backflip: a backward turn of at least 330° while nothing touches the ground...
 BACKFLIP_DEGREES = 330.0
 # ... then the first touch by the foot alone, the torso within 45° of upright, and it stays so
@@ -38,17 +40,10 @@ def ground_contacts(env_id: str, states: np.ndarray) -> list[frozenset[str]]:
     """For each state (``qpos ‖ qvel``), the names of the geoms touching the floor."""
     env = _env(env_id)
     model, data = env.model, env.data
-    nq = model.nq
-    floor = model.geom("floor").id
     out = []
     for state in np.asarray(states, dtype=np.float64):
-        env.set_state(state[:nq], state[nq : nq + model.nv])
-        touching = set()
-        for c in data.contact[: data.ncon]:
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if floor in (g1, g2):
-                touching.add(model.geom(g2 if g1 == floor else g1).name)
-        out.append(frozenset(touching))
+        env.set_state(state[: model.nq], state[model.nq : model.nq + model.nv])
+        out.append(frozenset(model.geom(g).name for g in touching_ground(model, data)))
     return out
 
 

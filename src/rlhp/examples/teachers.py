@@ -12,7 +12,8 @@ to the finished behaviour: nothing a random policy does is a backflip, and "neit
 nothing. They prefer what is closer *given what the agent can do now*, and raise the bar as it
 improves. Each teacher keeps the clips it has seen and judges in stages set by them:
 
-*Backflip* (stage by the median backward turn in the air of the last clips seen):
+*Backflip* (stage by the median backward turn in the air of the last clips seen; a turn counts
+from a take-off within 45° of upright, as a backflip starts standing):
 
 1. nothing turns yet: the clip that jumps higher, then the one that leans back further in the
    air; one that falls over loses;
@@ -51,6 +52,11 @@ from rlhp.examples.behaviours import ground_contacts
 MEMORY = 200
 # Scores within this share of the spread are "equal".
 EQUAL_SHARE = 0.05
+# A turn in the air counts towards a backflip only from a take-off within this many degrees of
+# upright. Counted from any take-off, the judge taught a Hopper to stand upside down on its foot
+# and hop, turning back in each hop and forward again on the ground: half a turn in every hop,
+# and no flip.
+TAKEOFF_DEGREES = 45.0
 
 
 @dataclass
@@ -94,6 +100,8 @@ def view(segment: Any, env_id: str) -> ClipView:
         while t < len(states) and airborne[t]:
             t += 1
         before = pitch[max(start - 1, 0)]
+        if abs(math.degrees(_pitch_off_upright(before))) > TAKEOFF_DEGREES:
+            continue  # it left the ground lying or upside down: no start of a backflip
         turned = math.degrees(before - pitch[t - 1])
         turn = max(turn, turned)
         lean = max(lean, float(np.degrees(-_pitch_off_upright(pitch[start:t])).max()))
