@@ -178,7 +178,7 @@ def test_the_backflip_judge_is_noisy_on_close_calls():
     assert 0.5 < answers.count("left") / 60 < 0.95, "a close call is often lost"
 
 
-def test_the_one_leg_judge_wants_the_front_leg_up_then_speed():
+def test_the_one_leg_judge_wants_one_leg_up_then_speed():
     from rlhp.core.segments import Segment
     from rlhp.examples.teachers import OneLegJudge, view
 
@@ -207,9 +207,21 @@ def test_the_one_leg_judge_wants_the_front_leg_up_then_speed():
     for stage in (0, 1):  # slower, on its back foot, beats faster on its head
         slower = view(up_slow, "HalfCheetah-v5")
         assert judge.score(slower, stage) > judge.score(view(flipped, "HalfCheetah-v5"), stage)
+    # Either leg may carry: on the front foot alone is as good as on the back one.
+    on_front = cheetah(False, 0.5)
+    on_front.states[:, 1], on_front.states[:, 2] = -0.1, 0.2
+    seen = view(on_front, "HalfCheetah-v5")
+    assert (seen.front_share, seen.back_share, seen.other_share) == (1.0, 0.0, 0.0)
+    assert judge.score(seen, 0) == judge.score(view(up_slow, "HalfCheetah-v5"), 0)
     judge.seen.extend([view(cheetah(False, 1.0), "HalfCheetah-v5")] * 200)
     assert judge.stage() == 1
     assert sum(judge(cheetah(False, 2.0), up_slow) == "left" for _ in range(40)) >= 30
+    # Once one leg is mostly up, a quicker gallop that puts the other down a tenth of the time
+    # loses to a slower run on one leg.
+    gallop = cheetah(False, 3.0)
+    gallop.states[:2, 1] = -0.2  # both feet down in 2 of 20 steps
+    assert view(gallop, "HalfCheetah-v5").other_share == pytest.approx(0.1)
+    assert sum(judge(cheetah(False, 2.0), gallop) == "left" for _ in range(40)) >= 30
 
 
 # -- what touches the ground, in the observation (--observe-contacts) ------------------------
@@ -217,7 +229,7 @@ def test_the_one_leg_judge_wants_the_front_leg_up_then_speed():
 
 def test_observed_contacts_say_which_parts_touch_the_ground():
     from rlhp.config import TrainConfig
-    from rlhp.envs.wrappers import GroundContacts, set_physics_state
+    from rlhp.envs.wrappers import GroundContacts, physics_state, set_physics_state
 
     plain = TrainConfig.for_env("Hopper-v5").preset().make_env()
     env = TrainConfig.for_env("Hopper-v5", observe_contacts=True).preset().make_env()
@@ -239,13 +251,22 @@ def test_observed_contacts_say_which_parts_touch_the_ground():
         assert flags == [
             int(name in ground_contacts("Hopper-v5", state[None])[0]) for name in wrapper.parts
         ]
-    # The flags move with the simulation: a random policy's Hopper falls and something else
-    # than its foot comes to touch.
+    # The flags follow the simulation step by step: a random policy's Hopper falls, and at every
+    # step they say what touches at the state the step ended in (not at its last substep).
     seen = set()
     for _ in range(200):
         obs, *_ = env.step(env.action_space.sample())
+        touching = ground_contacts("Hopper-v5", physics_state(env)[None])[0]
+        assert obs[-4:].tolist() == [float(name in touching) for name in wrapper.parts]
         seen.add(tuple(obs[-4:].tolist()))
-    assert len(seen) > 1
+    assert len(seen) > 2
+    cheetah = TrainConfig.for_env("HalfCheetah-v5", observe_contacts=True).preset().make_env()
+    parts = ["torso", "head", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"]
+    cheetah.reset(seed=1)
+    for _ in range(300):  # its feet touch and leave the ground often
+        obs, *_ = cheetah.step(cheetah.action_space.sample())
+        touching = ground_contacts("HalfCheetah-v5", physics_state(cheetah)[None])[0]
+        assert obs[-8:].tolist() == [float(name in touching) for name in parts]
 
 
 def test_observed_contacts_need_a_mujoco_task_with_vector_observations(tmp_path, capsys):

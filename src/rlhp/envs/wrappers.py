@@ -198,15 +198,25 @@ def ground_geoms(model: Any) -> tuple[np.ndarray, np.ndarray]:
 
 def touching_ground(model: Any, data: Any) -> set[int]:
     """The ids of the geoms that touch the ground in ``data``'s current contacts."""
-    ground = set(ground_geoms(model)[0].tolist())
-    touching = set()
-    for c in data.contact[: data.ncon]:
-        g1, g2 = int(c.geom1), int(c.geom2)
-        if g1 in ground and g2 not in ground:
-            touching.add(g2)
-        elif g2 in ground and g1 not in ground:
-            touching.add(g1)
-    return touching
+    pairs = np.asarray(data.contact.geom[: data.ncon], dtype=np.int64).reshape(-1, 2)
+    on_ground = np.asarray(model.geom_bodyid)[pairs] == 0
+    other = np.where(on_ground[:, 0], pairs[:, 1], pairs[:, 0])
+    return set(other[on_ground[:, 0] != on_ground[:, 1]].tolist())
+
+
+def touching_ground_at(model: Any, data: Any, scratch: Any) -> set[int]:
+    """:func:`touching_ground` at ``data``'s current positions, worked out in ``scratch`` (an
+    ``MjData`` of the same model) so that the simulation's own data is left as it is.
+
+    After a step, ``data.contact`` holds the contacts found at the start of its last substep,
+    one substep behind the positions; on HalfCheetah that misread a foot in 6-9% of steps.
+    """
+    import mujoco
+
+    scratch.qpos[:] = data.qpos
+    mujoco.mj_kinematics(model, scratch)
+    mujoco.mj_collision(model, scratch)
+    return touching_ground(model, scratch)
 
 
 class GroundContacts(gym.ObservationWrapper):
@@ -228,6 +238,9 @@ class GroundContacts(gym.ObservationWrapper):
             raise RlhpError(
                 f"--observe-contacts: {_name(env)} has no flat vector observation to extend"
             )
+        import mujoco
+
+        self._scratch = mujoco.MjData(model)
         self._parts = ground_geoms(model)[1]
         self.parts = [model.geom(int(g)).name or f"geom{int(g)}" for g in self._parts]
         n = len(self._parts)
@@ -238,9 +251,9 @@ class GroundContacts(gym.ObservationWrapper):
         )
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        unwrapped = self.env.unwrapped
-        touching = touching_ground(unwrapped.model, unwrapped.data)  # type: ignore[attr-defined]
-        flags = np.array([g in touching for g in self._parts.tolist()], dtype=observation.dtype)
+        unwrapped: Any = self.env.unwrapped
+        touching = touching_ground_at(unwrapped.model, unwrapped.data, self._scratch)
+        flags = np.isin(self._parts, list(touching)).astype(observation.dtype)
         return np.concatenate([observation, flags])
 
 

@@ -22,15 +22,22 @@ from a take-off within 45° of upright, as a backflip starts standing):
 3. clips turn most of the way: only a landed turn (the first touch by the foot, upright) beats a
    larger one; a crash loses a full turn's worth.
 
-*One leg* (the back leg carries; stage by how often the front leg touched in the last clips):
+*One leg* (either leg may carry: the *other* leg is the one that touches less in the clip;
+stage by how often the other leg touched in the last clips):
 
-1. the front leg is often down: the clip in which it touches less, then the faster one; a clip
-   that runs backwards loses as if its front leg touched for a tenth more of it per m/s (the
+1. the other leg is often down: the clip in which it touches less, then the faster one; a clip
+   that runs backwards loses as if its other leg touched for a tenth more of it per m/s (the
    first rule alone taught a quick backward run with the front leg a third down), and the
-   torso or head on the ground counts as the front leg down (the next run learned to creep
+   torso or head on the ground counts as the other leg down (the next run learned to creep
    along on its body, neither leg carrying);
-2. it is mostly up: the faster clip, a touch of the front leg costing as much as a third of
-   the speed.
+2. it is mostly up: the faster clip, each tenth of the clip with the other leg down costing
+   all of its speed (PPO on the true reward gallops with the other leg down in 7% of the
+   steps; were a touch to cost only a third, the quicker gallop would still beat the run on
+   one leg).
+
+The judge first held the back leg to be the carrying one. Both runs with it galloped on both
+legs, the front one down in 13-23% of the steps; a person asked for a run on one leg takes
+either.
 
 The answers are noisy as a person's are: B-Pref's stochastic teacher (the left clip chosen with
 probability σ(difference / spread), the spread being the recent clips' standard deviation of
@@ -71,6 +78,12 @@ class ClipView:
     speed: float  # forward speed (m/s)
     front_share: float  # steps in which the front leg touched the ground (Half-Cheetah)
     body_share: float = 0.0  # steps in which the torso or head touched it (Half-Cheetah)
+    back_share: float = 0.0  # steps in which the back leg touched it (Half-Cheetah)
+
+    @property
+    def other_share(self) -> float:
+        """The share of the steps in which the leg that touches less touched (Half-Cheetah)."""
+        return min(self.front_share, self.back_share)
 
 
 def _pitch_off_upright(pitch: np.ndarray) -> np.ndarray:
@@ -84,9 +97,10 @@ def view(segment: Any, env_id: str) -> ClipView:
     nq = (states.shape[1]) // 2
     if env_id.startswith("HalfCheetah"):
         front = np.mean([bool(t & {"fthigh", "fshin", "ffoot"}) for t in touching])
+        back = np.mean([bool(t & {"bthigh", "bshin", "bfoot"}) for t in touching])
         body = np.mean([bool(t & {"torso", "head"}) for t in touching])
         speed = float(states[:, nq].mean())
-        return ClipView(0.0, 0.0, 0.0, False, False, speed, float(front), float(body))
+        return ClipView(0.0, 0.0, 0.0, False, False, speed, float(front), float(body), float(back))
     pitch = states[:, 2]
     airborne = np.array([not t for t in touching])
     turn = lean = 0.0
@@ -160,16 +174,16 @@ class BackflipJudge(_Judge):
 
 class OneLegJudge(_Judge):
     def stage(self) -> int:
-        front = np.median([c.front_share for c in self.seen]) if self.seen else 1.0
-        return 0 if front > 0.1 else 1
+        other = np.median([c.other_share for c in self.seen]) if self.seen else 1.0
+        return 0 if other > 0.1 else 1
 
     def score(self, clip: ClipView, stage: int) -> float:
-        # The body on the ground (flipped, or sitting) is no run on a leg: as bad as the front
+        # The body on the ground (flipped, or sitting) is no run on a leg: as bad as the other
         # leg down.
-        down = clip.front_share + clip.body_share
-        if stage == 0:  # keep the front leg up, then go forward; running backwards is wrong
+        down = clip.other_share + clip.body_share
+        if stage == 0:  # keep one leg up, then go forward; running backwards is wrong
             return -10 * down + 0.1 * clip.speed + 3 * min(clip.speed, 0.0)
-        return clip.speed - 3 * down * max(abs(clip.speed), 1.0)
+        return clip.speed - 10 * down * max(abs(clip.speed), 1.0)
 
 
 _backflip = BackflipJudge("Hopper-v5")
