@@ -68,6 +68,8 @@ def main() -> None:
         else:
             seen = (
                 f"front leg {np.median([c.front_share for c in clips]):.0%}, "
+                f"back leg {np.median([c.back_share for c in clips]):.0%}, "
+                f"other leg {np.median([c.other_share for c in clips]):.0%}, "
                 f"body {np.median([c.body_share for c in clips]):.0%}, "
                 f"speed {np.median([c.speed for c in clips]):.2f} m/s"
             )
