@@ -144,6 +144,13 @@ def test_the_backflip_judge_shapes_from_jumps_to_landed_turns():
     wins = sum(judge(high, low) == "left" for _ in range(40))
     assert wins >= 30, "early on, the higher jump"
     assert sum(judge(low, fall) == "left" for _ in range(40)) >= 30, "a fall loses"
+    # Falling late beats falling at once: the time on the ground is what loses.
+    late = clip([(STAND_Z, 0.0)] * 50 + [(0.6, 0.0)] * 10)
+    soon = clip([(STAND_Z, 0.0)] * 10 + [(0.6, 0.0)] * 50)
+    assert view(late, "Hopper-v5").down_share == pytest.approx(1 / 6)
+    assert view(soon, "Hopper-v5").fell and view(late, "Hopper-v5").fell
+    lying = BackflipJudge("Hopper-v5", rng=np.random.default_rng(0))  # among falls alone
+    assert sum(lying(late, soon) == "left" for _ in range(60)) >= 45
     # A roll on the ground turns all the way round, and is no backflip: an airborne half turn
     # beats it once clips turn in the air.
     roll = clip([(0.05, -math.radians(360) * k / 59) for k in range(60)])

@@ -16,9 +16,12 @@ improves. Each teacher keeps the clips it has seen and judges in stages set by t
 from a take-off within 45° of upright, as a backflip starts standing):
 
 1. nothing turns yet: the clip that jumps higher, then the one that leans back further in the
-   air; one that falls over loses;
+   air; one that falls over loses, and the longer it lies on the ground the more (a fall at
+   once loses more than one at the clip's end, and getting up gains: counted only as "fell or
+   not", every clip of a Hopper that had learned to lie still was as bad as every other, and it
+   never got up);
 2. clips turn in the air: the larger backward turn made *in the air* (a roll on the ground turns
-   as far and is not it: something touches the ground), a fall loses more;
+   as far and is not it: something touches the ground), time on the ground loses more;
 3. clips turn most of the way: only a landed turn (the first touch by the foot, upright) beats a
    larger one; a crash loses a full turn's worth.
 
@@ -79,6 +82,7 @@ class ClipView:
     front_share: float  # steps in which the front leg touched the ground (Half-Cheetah)
     body_share: float = 0.0  # steps in which the torso or head touched it (Half-Cheetah)
     back_share: float = 0.0  # steps in which the back leg touched it (Half-Cheetah)
+    down_share: float = 0.0  # steps in which something but the foot touched it (Hopper)
 
     @property
     def other_share(self) -> float:
@@ -126,9 +130,11 @@ def view(segment: Any, env_id: str) -> ClipView:
                 and abs(math.degrees(_pitch_off_upright(pitch[k]))) <= 45
                 for k in rest
             )
-    fell = any(bool(c - {"foot_geom"}) for c in touching)
+    down = [bool(c - {"foot_geom"}) for c in touching]
     height = float(states[:, 1].max() - states[0, 1])
-    return ClipView(turn, max(lean, 0.0), height, fell, landed, 0.0, 0.0)
+    return ClipView(
+        turn, max(lean, 0.0), height, any(down), landed, 0.0, 0.0, down_share=float(np.mean(down))
+    )
 
 
 @dataclass
@@ -166,9 +172,10 @@ class BackflipJudge(_Judge):
 
     def score(self, clip: ClipView, stage: int) -> float:
         if stage == 0:  # jump, lean back in the air; do not fall
-            return 100 * clip.height + clip.air_lean + clip.air_turn - 60 * clip.fell
+            down = 40 * clip.fell + 60 * clip.down_share
+            return 100 * clip.height + clip.air_lean + clip.air_turn - down
         if stage == 1:  # turn in the air; a fall costs a quarter turn
-            return clip.air_turn + 20 * clip.height - 90 * clip.fell
+            return clip.air_turn + 20 * clip.height - 45 * clip.fell - 90 * clip.down_share
         return clip.air_turn + 360 * clip.landed - 360 * clip.fell  # land it
 
 
