@@ -258,9 +258,11 @@ def test_observed_contacts_say_which_parts_touch_the_ground():
         assert flags == [
             int(name in ground_contacts("Hopper-v5", state[None])[0]) for name in wrapper.parts
         ]
-    # The flags follow the simulation step by step: a random policy's Hopper falls, and at every
-    # step they say what touches at the state the step ended in (not at its last substep).
+    # The flags follow the simulation step by step: from lying on its side, a random policy's
+    # Hopper kicks about, and at every step they say what touches at the state the step ended in
+    # (not at its last substep).
     seen = set()
+    env.action_space.seed(0)
     for _ in range(200):
         obs, *_ = env.step(env.action_space.sample())
         touching = ground_contacts("Hopper-v5", physics_state(env)[None])[0]
@@ -270,6 +272,7 @@ def test_observed_contacts_say_which_parts_touch_the_ground():
     cheetah = TrainConfig.for_env("HalfCheetah-v5", observe_contacts=True).preset().make_env()
     parts = ["torso", "head", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"]
     cheetah.reset(seed=1)
+    cheetah.action_space.seed(1)
     for _ in range(300):  # its feet touch and leave the ground often
         obs, *_ = cheetah.step(cheetah.action_space.sample())
         touching = ground_contacts("HalfCheetah-v5", physics_state(cheetah)[None])[0]
@@ -277,19 +280,63 @@ def test_observed_contacts_say_which_parts_touch_the_ground():
 
 
 def test_observed_contacts_need_a_mujoco_task_with_vector_observations(tmp_path, capsys):
+    import gymnasium as gym
+
     from rlhp.cli import main
+    from rlhp.core.errors import RlhpError
+    from rlhp.envs.wrappers import GroundContacts
+
+    class AsDict(gym.ObservationWrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.observation_space = gym.spaces.Dict({"joints": env.observation_space})
+
+        def observation(self, observation):
+            return {"joints": observation}
+
+    with pytest.raises(RlhpError, match="Hopper-v5 has no flat vector observation to extend"):
+        GroundContacts(AsDict(gym.make("Hopper-v5")))
 
     run = tmp_path / "run"
     args = ["train", "--env", "CartPole-v1", "--observe-contacts", "--steps", "1000",
             "--run-dir", str(run), "--no-progress"]  # fmt: skip
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
-    assert "--observe-contacts: CartPole-v1 is not a MuJoCo task" in err
+    assert "--observe-contacts: CartPole-v1 is not a Gymnasium MuJoCo task" in err
     assert len(err.splitlines()) == 1 and not run.exists()
+    # Demonstrations recorded without the contacts do not fit a run that observes them.
+    from rlhp.feedback.demos import Demos, Episode
+
+    demos = tmp_path / "hopper.npz"
+    Demos("Hopper-v5", [Episode(np.zeros((3, 11)), np.zeros((2, 3)), np.zeros(2), None)]).save(
+        demos
+    )
+    args = ["train", "--env", "Hopper-v5", "--observe-contacts", "--demos", str(demos),
+            "--steps", "1000", "--run-dir", str(run), "--no-progress"]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "observations of shape (11,); Hopper-v5's here are (15,)" in err, err
+    assert "--observe-contacts" in err and len(err.splitlines()) == 1 and not run.exists()
+    # Nor do labels imported from a run without them.
+    from rlhp.core.segments import Segment
+    from rlhp.store import Store
+    from rlhp.store.transfer import IMPORTED_KEY
+
+    with Store(run) as store:
+        store.set_meta("env_id", "Hopper-v5")
+        store.set_meta(IMPORTED_KEY, "hopper.rlhp.zip")
+        store.add_segments([Segment(np.zeros((4, 11), np.float32), np.zeros((4, 3)), np.zeros(4))])
+    before = (run / "rlhp.sqlite").read_bytes()
+    args = ["train", "--env", "Hopper-v5", "--observe-contacts", "--steps", "1000",
+            "--run-dir", str(run), "--no-progress"]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "segments hold observations of shape (11,); Hopper-v5's here are (15,)" in err, err
+    assert len(err.splitlines()) == 1 and (run / "rlhp.sqlite").read_bytes() == before
 
 
 @pytest.mark.slow
-def test_a_run_that_observes_contacts_fits_r_hat_on_them_and_replays_with_them(tmp_path, capsys):
+def test_a_run_that_observes_contacts_gives_them_to_r_hat_and_replays_with_them(tmp_path, capsys):
     from rlhp.cli import main
     from rlhp.readers.api import load_reward_model
     from rlhp.store import Store
@@ -302,7 +349,7 @@ def test_a_run_that_observes_contacts_fits_r_hat_on_them_and_replays_with_them(t
     segments = store.recent_segments(5)
     assert segments and {s.obs.shape[1] for s in segments} == {11 + 4}
     assert {tuple(np.unique(s.obs[:, -4:])) for s in segments} <= {(0.0,), (1.0,), (0.0, 1.0)}
-    # r̂ reads the flags: the same clip with other contacts gets other rewards.
+    # r̂ takes the flags as inputs: the same clip with other contacts gets other rewards.
     reward = load_reward_model(run)
     clip = segments[0]
     other = clip.obs.copy()

@@ -199,6 +199,7 @@ def ground_geoms(model: Any) -> tuple[np.ndarray, np.ndarray]:
 def touching_ground(model: Any, data: Any) -> set[int]:
     """The ids of the geoms that touch the ground in ``data``'s current contacts."""
     pairs = np.asarray(data.contact.geom[: data.ncon], dtype=np.int64).reshape(-1, 2)
+    pairs = pairs[(pairs >= 0).all(axis=1)]  # a flex's contacts name no geom (-1)
     on_ground = np.asarray(model.geom_bodyid)[pairs] == 0
     other = np.where(on_ground[:, 0], pairs[:, 1], pairs[:, 0])
     return set(other[on_ground[:, 0] != on_ground[:, 1]].tolist())
@@ -214,6 +215,8 @@ def touching_ground_at(model: Any, data: Any, scratch: Any) -> set[int]:
     import mujoco
 
     scratch.qpos[:] = data.qpos
+    scratch.mocap_pos[:] = data.mocap_pos
+    scratch.mocap_quat[:] = data.mocap_quat
     mujoco.mj_kinematics(model, scratch)
     mujoco.mj_collision(model, scratch)
     return touching_ground(model, scratch)
@@ -221,7 +224,10 @@ def touching_ground_at(model: Any, data: Any, scratch: Any) -> set[int]:
 
 class GroundContacts(gym.ObservationWrapper):
     """A MuJoCo task's observation with one more entry per body part: 1.0 where it touches the
-    ground, else 0.0 (in the model's geom order; :attr:`parts` names them).
+    ground, else 0.0. A part is a geom of any body but the world's, in the model's geom order
+    (:attr:`parts` names them; HalfCheetah's torso and head are two geoms of one body); the
+    ground is every geom of the world body (a floor, and walls or a table where the task has
+    them). A geom that cannot collide with the ground keeps its flag at 0.
 
     What touches the ground is what a person judging a gait or a landing sees, and what a
     policy's joints tell a network only through the body's forward kinematics: with it in the
@@ -233,7 +239,10 @@ class GroundContacts(gym.ObservationWrapper):
         model = getattr(env.unwrapped, "model", None)
         box = env.observation_space
         if model is None or not hasattr(env.unwrapped, "data"):
-            raise RlhpError(f"--observe-contacts: {_name(env)} is not a MuJoCo task")
+            raise RlhpError(
+                f"--observe-contacts: {_name(env)} is not a Gymnasium MuJoCo task "
+                "(no MuJoCo model and data on the env)"
+            )
         if not isinstance(box, gym.spaces.Box) or len(box.shape) != 1:
             raise RlhpError(
                 f"--observe-contacts: {_name(env)} has no flat vector observation to extend"
@@ -253,8 +262,8 @@ class GroundContacts(gym.ObservationWrapper):
     def observation(self, observation: np.ndarray) -> np.ndarray:
         unwrapped: Any = self.env.unwrapped
         touching = touching_ground_at(unwrapped.model, unwrapped.data, self._scratch)
-        flags = np.isin(self._parts, list(touching)).astype(observation.dtype)
-        return np.concatenate([observation, flags])
+        flags = np.isin(self._parts, list(touching))
+        return np.concatenate([observation, flags]).astype(self.observation_space.dtype)
 
 
 def _name(env: gym.Env) -> str:

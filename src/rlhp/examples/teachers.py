@@ -10,10 +10,12 @@ and reads only what a person watching the clip sees: the body's pose and motion 
 the clip's simulator states) and what touches the ground. A person does not hold the first clips
 to the finished behaviour: nothing a random policy does is a backflip, and "neither" teaches
 nothing. They prefer what is closer *given what the agent can do now*, and raise the bar as it
-improves. Each teacher keeps the clips it has seen and judges in stages set by them:
+improves. Each teacher keeps the clips it has seen and judges in stages set by them (numbered
+from 1 here; ``stage()`` counts from 0):
 
 *Backflip* (stage by the median backward turn in the air of the last clips seen; a turn counts
-from a take-off within 45° of upright, as a backflip starts standing):
+from a take-off within 45° of upright, as a backflip starts standing, and in a clip that begins
+in the air, from its first frame):
 
 1. nothing turns yet: the clip that jumps higher, then the one that leans back further in the
    air; one that falls over loses, and the longer it lies on the ground the more (a fall at
@@ -104,7 +106,17 @@ def view(segment: Any, env_id: str) -> ClipView:
         back = np.mean([bool(t & {"bthigh", "bshin", "bfoot"}) for t in touching])
         body = np.mean([bool(t & {"torso", "head"}) for t in touching])
         speed = float(states[:, nq].mean())
-        return ClipView(0.0, 0.0, 0.0, False, False, speed, float(front), float(body), float(back))
+        return ClipView(
+            air_turn=0.0,
+            air_lean=0.0,
+            height=0.0,
+            fell=False,
+            landed=False,
+            speed=speed,
+            front_share=float(front),
+            body_share=float(body),
+            back_share=float(back),
+        )
     pitch = states[:, 2]
     airborne = np.array([not t for t in touching])
     turn = lean = 0.0
@@ -133,7 +145,14 @@ def view(segment: Any, env_id: str) -> ClipView:
     down = [bool(c - {"foot_geom"}) for c in touching]
     height = float(states[:, 1].max() - states[0, 1])
     return ClipView(
-        turn, max(lean, 0.0), height, any(down), landed, 0.0, 0.0, down_share=float(np.mean(down))
+        air_turn=turn,
+        air_lean=max(lean, 0.0),
+        height=height,
+        fell=any(down),
+        landed=landed,
+        speed=0.0,
+        front_share=0.0,
+        down_share=float(np.mean(down)),
     )
 
 
@@ -152,16 +171,22 @@ class _Judge:
     def score(self, clip: ClipView, stage: int) -> float:
         raise NotImplementedError
 
-    def __call__(self, left: Any, right: Any) -> str:
-        a, b = view(left, self.env_id), view(right, self.env_id)
+    def assess(self, a: ClipView, b: ClipView) -> tuple[int, float | None]:
+        """Remember two clips seen, and judge them without the noise: the stage, and the
+        probability that a person picks ``a`` (``None``: too close to tell, "equal")."""
         self.seen.extend((a, b))
         stage = self.stage()
         scores = np.array([self.score(c, stage) for c in self.seen])
         spread = float(scores.std()) or 1.0
         difference = self.score(a, stage) - self.score(b, stage)
         if abs(difference) < EQUAL_SHARE * spread:
+            return stage, None
+        return stage, 1.0 / (1.0 + math.exp(-float(np.clip(difference / spread, -50, 50))))
+
+    def __call__(self, left: Any, right: Any) -> str:
+        _, p_left = self.assess(view(left, self.env_id), view(right, self.env_id))
+        if p_left is None:
             return "equal"
-        p_left = 1.0 / (1.0 + math.exp(-float(np.clip(difference / spread, -50, 50))))
         return "left" if self.rng.random() < p_left else "right"
 
 
@@ -171,10 +196,10 @@ class BackflipJudge(_Judge):
         return 0 if turns < 45 else 1 if turns < 240 else 2
 
     def score(self, clip: ClipView, stage: int) -> float:
-        if stage == 0:  # jump, lean back in the air; do not fall
+        if stage == 0:  # jump, lean back in the air; do not fall, or not for long
             down = 40 * clip.fell + 60 * clip.down_share
             return 100 * clip.height + clip.air_lean + clip.air_turn - down
-        if stage == 1:  # turn in the air; a fall costs a quarter turn
+        if stage == 1:  # turn in the air; a fall costs 45°, and more the longer it lies
             return clip.air_turn + 20 * clip.height - 45 * clip.fell - 90 * clip.down_share
         return clip.air_turn + 360 * clip.landed - 360 * clip.fell  # land it
 

@@ -86,6 +86,18 @@ def _check_layout(rundir: RunDir, space: gym.Space, env_id: str) -> None:
             f"{rundir.root}'s segments hold observations laid out as {theirs}; {env_id}'s are "
             f"{mine if mine is not None else 'one array'}"
         )
+    if mine is None and isinstance(space, gym.spaces.Box) and len(space.shape) == 1:
+        with Store(rundir.root, create=False) as store:
+            held = store.recent_segments(1)
+        if held and held[0].obs.shape[1:] != space.shape:
+            raise RlhpError(
+                f"{rundir.root}'s segments hold observations of shape {held[0].obs.shape[1:]}; "
+                f"{env_id}'s here are {space.shape}{_CONTACTS_HINT}"
+            )
+
+
+# The one option that changes a task's vector observation (so a run's, for the same env id).
+_CONTACTS_HINT = " (recorded with another --observe-contacts?)"
 
 
 def plan_run(cfg: TrainConfig, resume: bool = False, trust: bool = False) -> Plan:
@@ -163,6 +175,12 @@ def plan_run(cfg: TrainConfig, resume: bool = False, trust: bool = False) -> Pla
             if demos.env_id != cfg.env_id:
                 raise RlhpError(f"--demos {cfg.demos}: demonstrations of {demos.env_id}, "
                                 f"not {cfg.env_id}")  # fmt: skip
+            shape = demos.episodes[0].obs.shape[1:]
+            vector = len(env.observation_space.shape or ()) == 1
+            if vector and shape != env.observation_space.shape:
+                raise RlhpError(f"--demos {cfg.demos}: observations of shape {shape}; "
+                                f"{cfg.env_id}'s here are {env.observation_space.shape}"
+                                f"{_CONTACTS_HINT}")  # fmt: skip
     finally:
         env.close()
     teacher = run_teacher(cfg)  # a user's teacher function that cannot be imported stops here
