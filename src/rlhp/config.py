@@ -182,7 +182,7 @@ class TrainConfig:
     )
     # A person judging a gait or a landing sees what touches the ground; r̂ on the joints alone
     # has to infer it through the body's kinematics (on HalfCheetah's one-legged run it did not,
-    # docs/teaching.md).
+    # notes/behaviours.md).
     observe_contacts: bool = option(
         False,
         "MuJoCo: which body parts touch the ground (1/0 each), appended to the observation "
@@ -462,7 +462,8 @@ class TrainConfig:
 
     def preset(self) -> EnvPreset:
         """The env preset of this run: the task's, with the run's own choices put over it
-        (envs, segment length, label rate, learning starts, a game end's cost)."""
+        (envs, segment length, label rate, learning starts, a game end's cost, the contacts in
+        the observation)."""
         preset = get_preset(self.env_id)
         overrides: dict[str, Any] = {}
         n_envs = self.n_envs if self.n_envs is not None else preset.algo_n_envs.get(self.algo)
