@@ -189,13 +189,6 @@ class TrueReward(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def ground_geoms(model: Any) -> tuple[np.ndarray, np.ndarray]:
-    """A MuJoCo model's ground (the geoms of the world body) and its body parts (every other
-    geom), as arrays of geom ids."""
-    world = np.asarray(model.geom_bodyid) == 0
-    return np.flatnonzero(world), np.flatnonzero(~world)
-
-
 def touching_ground(model: Any, data: Any) -> set[int]:
     """The ids of the geoms that touch the ground in ``data``'s current contacts."""
     pairs = np.asarray(data.contact.geom[: data.ncon], dtype=np.int64).reshape(-1, 2)
@@ -250,7 +243,7 @@ class GroundContacts(gym.ObservationWrapper):
         import mujoco
 
         self._scratch = mujoco.MjData(model)
-        self._parts = ground_geoms(model)[1]
+        self._parts = np.flatnonzero(np.asarray(model.geom_bodyid) != 0)  # not the world's
         self.parts = [model.geom(int(g)).name or f"geom{int(g)}" for g in self._parts]
         n = len(self._parts)
         self.observation_space = gym.spaces.Box(

@@ -27,6 +27,9 @@ BACKFLIP_DEGREES = 330.0
 # (only the foot down, upright) for this long.
 UPRIGHT_DEGREES = 45.0
 STAND_SECONDS = 0.2
+# The Half-Cheetah's legs, by their geoms' names.
+FRONT_LEG = frozenset({"fthigh", "fshin", "ffoot"})
+BACK_LEG = frozenset({"bthigh", "bshin", "bfoot"})
 
 
 @functools.cache
@@ -114,8 +117,8 @@ def one_leg(episode: Any) -> dict[str, float]:
     states = np.asarray(episode.states, dtype=np.float64)
     touching = ground_contacts(episode.env_id, states)
     nq = _env(episode.env_id).model.nq
-    back = np.mean([bool(t & {"bthigh", "bshin", "bfoot"}) for t in touching])
-    front = np.mean([bool(t & {"fthigh", "fshin", "ffoot"}) for t in touching])
+    back = np.mean([bool(t & BACK_LEG) for t in touching])
+    front = np.mean([bool(t & FRONT_LEG) for t in touching])
     return {
         "speed": float(np.mean(states[:, nq])),
         "back_leg_share": float(back),

@@ -58,7 +58,7 @@ from typing import Any
 
 import numpy as np
 
-from rlhp.examples.behaviours import ground_contacts
+from rlhp.examples.behaviours import BACK_LEG, FRONT_LEG, UPRIGHT_DEGREES, ground_contacts
 
 # How many recent clips set the stage and the spread.
 MEMORY = 200
@@ -102,8 +102,8 @@ def view(segment: Any, env_id: str) -> ClipView:
     touching = ground_contacts(env_id, states)
     nq = (states.shape[1]) // 2
     if env_id.startswith("HalfCheetah"):
-        front = np.mean([bool(t & {"fthigh", "fshin", "ffoot"}) for t in touching])
-        back = np.mean([bool(t & {"bthigh", "bshin", "bfoot"}) for t in touching])
+        front = np.mean([bool(t & FRONT_LEG) for t in touching])
+        back = np.mean([bool(t & BACK_LEG) for t in touching])
         body = np.mean([bool(t & {"torso", "head"}) for t in touching])
         speed = float(states[:, nq].mean())
         return ClipView(
@@ -139,7 +139,7 @@ def view(segment: Any, env_id: str) -> ClipView:
             rest = range(t, len(states))
             landed |= all(
                 touching[k] <= {"foot_geom"}
-                and abs(math.degrees(_pitch_off_upright(pitch[k]))) <= 45
+                and abs(math.degrees(_pitch_off_upright(pitch[k]))) <= UPRIGHT_DEGREES
                 for k in rest
             )
     down = [bool(c - {"foot_geom"}) for c in touching]

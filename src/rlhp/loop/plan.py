@@ -71,12 +71,15 @@ def _absolute_teacher(spec: str) -> str:
 def _check_layout(rundir: RunDir, space: gym.Space, env_id: str) -> None:
     """A store that holds segments of composite observations (a resumed run, or labels
     imported from an export) must hold them in this env's layout: rows of another layout
-    would be read as if they were this one's."""
+    would be read as if they were this one's. Segments of a vector observation must be as wide
+    as this env's."""
     if not rundir.db.exists():
         return
+    mine = ObsLayout.of(space)
+    vector = mine is None and isinstance(space, gym.spaces.Box) and len(space.shape) == 1
     with Store(rundir.root, create=False) as store:
         stored = store.get_meta(LAYOUT_KEY)
-    mine = ObsLayout.of(space)
+        held = store.recent_segments(1) if vector else []
     try:
         theirs = ObsLayout.from_json(stored) if stored is not None else None
     except ValueError as exc:
@@ -86,14 +89,11 @@ def _check_layout(rundir: RunDir, space: gym.Space, env_id: str) -> None:
             f"{rundir.root}'s segments hold observations laid out as {theirs}; {env_id}'s are "
             f"{mine if mine is not None else 'one array'}"
         )
-    if mine is None and isinstance(space, gym.spaces.Box) and len(space.shape) == 1:
-        with Store(rundir.root, create=False) as store:
-            held = store.recent_segments(1)
-        if held and held[0].obs.shape[1:] != space.shape:
-            raise RlhpError(
-                f"{rundir.root}'s segments hold observations of shape {held[0].obs.shape[1:]}; "
-                f"{env_id}'s here are {space.shape}{_CONTACTS_HINT}"
-            )
+    if held and held[0].obs.shape[1:] != space.shape:
+        raise RlhpError(
+            f"{rundir.root}'s segments hold observations of shape {held[0].obs.shape[1:]}; "
+            f"{env_id}'s here are {space.shape}{_CONTACTS_HINT}"
+        )
 
 
 # The one option that changes a task's vector observation (so a run's, for the same env id).
