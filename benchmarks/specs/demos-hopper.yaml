@@ -8,7 +8,10 @@
 # labels (the same names) are the baselines. Expected before it ran (notes/people.md): with
 # demonstrations that hop, demos + 350 labels at least as good as 700 labels alone (0.94), as on
 # HalfCheetah (1.80 against 1.07); the earlier Hopper result (0.16) came from a demonstrator
-# that stood still.
+# that stood still. That came out at 0.79 (the demonstrator, 1,843, is below the 150k-step
+# true-reward runs), so a stronger one was added, SAC on the true reward (notes/people.md):
+#   rlhp train --env Hopper-v5 --reward true --algo sac --steps 200000 --seed 0 --sync --eval-every 50000 --run-dir runs/demos-src/Hopper-v5-sac
+#   rlhp demos runs/demos-src/Hopper-v5-sac --episodes 10 --max-gap 0.1 --out runs/demos/Hopper-v5-sac.npz
 name: demos-hopper
 description: Hopper-v5 (TRPO), 150k steps, 10 demonstrations of a hopping policy + 350 labels, 3 seeds
 envs:
@@ -17,3 +20,4 @@ labels: [350]
 seeds: 3
 variants:
   - {name: trpo-demos, args: {algo: trpo, demos: "runs/demos/{env}.npz"}}
+  - {name: trpo-demos-sac, args: {algo: trpo, demos: "runs/demos/{env}-sac.npz"}}
