@@ -143,8 +143,8 @@ def test_killing_a_run_with_a_page_leaves_neither_the_page_nor_its_painters(tmp_
         raise AssertionError("the page's painters did not start")
     proc.send_signal(signal.SIGKILL)
     proc.wait(30)
-    # A painter started just before the kill may still be importing torch, which takes tens of
-    # seconds on a loaded 2-core machine, before it can see that its page is gone.
+    # A painter started just before the kill may still be starting its interpreter, seconds on
+    # a loaded 2-core machine, before it can see that its page is gone.
     assert_all_gone(everyone[1:], timeout=60)
 
 

@@ -29,6 +29,7 @@ import logging
 import math
 import multiprocessing
 import os
+import pickle
 import queue
 import re
 import signal
@@ -464,13 +465,16 @@ def draw_at_size(unwrapped: Any, size: int) -> None:
 _PAINTER: ClipPainter | None = None
 
 
-def _start_painter(clips_dir: Path, presets: Callable[[str], EnvPreset], size: int,
+def _start_painter(clips_dir: Path, presets: bytes, size: int,
                    max_frames: int, jpeg_quality: int, parent: int) -> None:  # fmt: skip
+    """``presets`` comes pickled: unpickling it imports what it needs (torch, for a run's
+    presets), seconds of a loaded machine, and the painter must already die with its page by
+    then."""
     global _PAINTER
     die_with_parent(parent)  # the page's process killed: its painters go too
     # Ctrl-C reaches the whole process group: the page stops its painters itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _PAINTER = ClipPainter(clips_dir, None, presets, size, max_frames, jpeg_quality)
+    _PAINTER = ClipPainter(clips_dir, None, pickle.loads(presets), size, max_frames, jpeg_quality)
 
 
 def _paint_in_process(segment: Segment | None, env_id: str | None) -> Clip | None:
@@ -540,7 +544,14 @@ class ClipRenderer:
             1,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_start_painter,
-            initargs=(p.clips_dir, p.presets, p.size, p.max_frames, p.jpeg_quality, os.getpid()),
+            initargs=(
+                p.clips_dir,
+                pickle.dumps(p.presets),
+                p.size,
+                p.max_frames,
+                p.jpeg_quality,
+                os.getpid(),
+            ),
         )
         pool.submit(_paint_in_process, None, None)
         return pool
