@@ -30,6 +30,8 @@ STAND_SECONDS = 0.2
 # The Half-Cheetah's legs, by their geoms' names.
 FRONT_LEG = frozenset({"fthigh", "fshin", "ffoot"})
 BACK_LEG = frozenset({"bthigh", "bshin", "bfoot"})
+# The Hopper's foot: a landing touches the ground with it and nothing else.
+HOPPER_FOOT = frozenset({"foot_geom"})
 
 
 @functools.cache
@@ -98,7 +100,7 @@ def backflips(episode: Any) -> dict[str, float]:
             off = (pitch[t] + math.pi) % (2 * math.pi) - math.pi
             return abs(math.degrees(off)) <= UPRIGHT_DEGREES
 
-        if all(touching[t] <= {"foot_geom"} and upright(t) for t in after) and touching[stop]:
+        if all(touching[t] <= HOPPER_FOOT and upright(t) for t in after) and touching[stop]:
             landed += 1
     return {
         "landed_backflips": float(landed),

@@ -58,7 +58,13 @@ from typing import Any
 
 import numpy as np
 
-from rlhp.examples.behaviours import BACK_LEG, FRONT_LEG, UPRIGHT_DEGREES, ground_contacts
+from rlhp.examples.behaviours import (
+    BACK_LEG,
+    FRONT_LEG,
+    HOPPER_FOOT,
+    UPRIGHT_DEGREES,
+    ground_contacts,
+)
 
 # How many recent clips set the stage and the spread.
 MEMORY = 200
@@ -138,11 +144,11 @@ def view(segment: Any, env_id: str) -> ClipView:
         if turned >= 330 and t < len(states):
             rest = range(t, len(states))
             landed |= all(
-                touching[k] <= {"foot_geom"}
+                touching[k] <= HOPPER_FOOT
                 and abs(math.degrees(_pitch_off_upright(pitch[k]))) <= UPRIGHT_DEGREES
                 for k in rest
             )
-    down = [bool(c - {"foot_geom"}) for c in touching]
+    down = [bool(c - HOPPER_FOOT) for c in touching]
     height = float(states[:, 1].max() - states[0, 1])
     return ClipView(
         air_turn=turn,
